@@ -1,0 +1,34 @@
+"""nox sessions: `nox -s tests`, `nox -s lint`, `nox -s bench`, `nox -s regenerate`."""
+
+import nox
+
+nox.options.sessions = ["lint", "tests"]
+
+
+@nox.session
+def tests(session):
+    session.install(".[test]")  # a real (non-editable) install, as a user has it
+    session.run("python", "derive/build.py", "--check")
+    session.run("pytest", *session.posargs)
+
+
+@nox.session
+def lint(session):
+    session.install("ruff>=0.4")
+    session.run("ruff", "check", "src", "tests", "derive", "benchmarks", "noxfile.py")
+
+
+@nox.session
+def bench(session):
+    """Benchmarks print tables of medians and ratios; they never fail on a time."""
+    session.install(".[bench]")
+    import pathlib
+
+    for script in sorted(pathlib.Path("benchmarks").glob("bench_*.py")):
+        session.run("python", str(script), *session.posargs)
+
+
+@nox.session
+def regenerate(session):
+    session.install(".")
+    session.run("python", "derive/build.py")

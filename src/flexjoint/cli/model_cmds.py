@@ -1,0 +1,74 @@
+"""`flexjoint robots | derive | check`: the symbolic stages."""
+
+from __future__ import annotations
+
+from .common import add_robot_args, load, print_json
+
+
+def register(sub) -> None:
+    p = sub.add_parser("robots", help="list the shipped robots")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_robots)
+
+    p = sub.add_parser("derive", help="derive the Lagrangian model (7)/(9) and print it")
+    add_robot_args(p)
+    p.add_argument("--latex", action="store_true", help="print the equations as LaTeX")
+    p.set_defaults(func=cmd_derive)
+
+    p = sub.add_parser("check", help="prove P1-P3 and the Lyapunov identity symbolically")
+    add_robot_args(p)
+    p.set_defaults(func=cmd_check)
+
+
+def cmd_robots(args) -> int:
+    from ..robot import available, load_robot
+
+    rows = []
+    for name in available():
+        r = load_robot(name)
+        rows.append({"name": name, "kind": r.kind, "n": r.n, "title": r.title,
+                     "variants": list(r.variants), "parameter_sets": list(r.parameter_sets)})
+    if args.json:
+        print_json(rows)
+    else:
+        for r in rows:
+            print(f"{r['name']:<16} {r['kind']:<7} n={r['n']}  {r['title']}")
+    return 0
+
+
+def cmd_derive(args) -> int:
+    from ..export import model_latex, model_to_dict
+    from ..model import derive
+
+    model = derive(load(args))
+    if args.json:
+        print_json(model_to_dict(model))
+    elif args.latex:
+        print(model_latex(model))
+    else:
+        d = model_to_dict(model)
+        print(f"{model.name} (variant {model.variant}, parameters {model.parameter_set}): "
+              f"n = {model.n}, {d['equation']}")
+        print(f"  q  = ({', '.join(d['q'])})")
+        for label, M in (("B", model.B), ("C", model.C)):
+            for i in range(M.rows):
+                for j in range(M.cols):
+                    if M[i, j] != 0 and (label != "B" or j >= i):
+                        print(f"  {label}[{i + 1},{j + 1}] = {M[i, j]}")
+        for i, v in enumerate(model.e, start=1):
+            if v != 0:
+                print(f"  e[{i}] = {v}")
+        print("  Ke = diag(" + ", ".join(str(model.Ke[i, i]) for i in range(model.n)) + ")")
+    return 0
+
+
+def cmd_check(args) -> int:
+    from ..model import derive
+    from ..properties import check_properties
+
+    report = check_properties(derive(load(args)))
+    if args.json:
+        print_json(report.to_dict())
+    else:
+        print(report)
+    return 0 if report.holds else 1

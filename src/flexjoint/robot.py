@@ -1,0 +1,463 @@
+"""Robot descriptions: read a TOML file, validate it, return a frozen `Robot` (no SymPy here).
+
+Two kinds share one file layout:
+
+- `lumped`: the blocks B1, B2, B3 of the inertia matrix (2) written as expressions of the
+  link angles `q1_1 .. q1_n` and named parameters, the gravity potential U1 (3) or its
+  gradient e1 (8), the stiffnesses of Ke (4), optional viscous friction F (9);
+- `chain`: links and rotors from physical data (see `flexjoint.chain`).
+
+Every fault is reported as `RobotFileError(file, key, reason)`.
+"""
+
+from __future__ import annotations
+
+import difflib
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import MappingProxyType
+from typing import Any
+
+from . import expr
+from .errors import RobotFileError
+
+ROBOT_DIR = Path(__file__).with_name("robots")
+KINDS = ("lumped", "chain")
+_TOP_KEYS = {
+    "name", "kind", "n", "title", "source", "variant", "model", "parameters",
+    "parameter_sets", "variants", "experiment", "chain", "notes",
+}
+_MODEL_KEYS = {"B1", "B2", "B3", "U1", "e1", "Ke", "F"}
+_SET_KEYS = {"description", "payload", "default", "values"}
+_VARIANT_KEYS = {"description", "model"}
+_EXPERIMENT_KEYS = {
+    "KP", "KD", "q10", "q1_start", "q2_start", "dq1_start", "dq2_start", "dt", "t_end",
+    "description", "robust",
+}
+_ROBUST_KEYS = {"plant_set", "stiffness_scale", "description"}
+
+
+def link_angle(i: int) -> str:
+    """File name of the i-th link angle q_{1,i} (1-based, as in the paper)."""
+    return f"q1_{i}"
+
+
+def rotor_angle(i: int) -> str:
+    return f"q2_{i}"
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """The robot's default run: gains of (21), reference q10, start state, step, horizon."""
+
+    KP: tuple[float, ...]
+    KD: tuple[float, ...]
+    q10: tuple[float, ...]
+    q1_start: tuple[float, ...]
+    q2_start: tuple[float, ...]
+    dq1_start: tuple[float, ...]
+    dq2_start: tuple[float, ...]
+    dt: float
+    t_end: float
+    robust_plant_set: str | None = None
+    robust_stiffness_scale: float = 1.0
+
+
+@dataclass(frozen=True)
+class Robot:
+    """A validated robot description; expressions are kept as checked strings."""
+
+    name: str
+    kind: str
+    n: int
+    file: str
+    title: str
+    source: str
+    variant: str
+    variants: tuple[str, ...]
+    parameter_set: str
+    parameter_sets: tuple[str, ...]
+    payloads: MappingProxyType  # set name -> payload in kg (or None)
+    parameters: MappingProxyType  # name -> float, the selected set merged over the common values
+    B1: tuple[tuple[str, ...], ...] | None = None
+    B2: tuple[tuple[str, ...], ...] | None = None
+    B3: tuple[str, ...] | None = None  # diagonal of the constant block B3
+    U1: str | None = None
+    e1: tuple[str, ...] | None = None
+    Ke: tuple[str, ...] = ()
+    F: tuple[tuple[str, ...], ...] | None = None
+    experiment: Experiment | None = None
+    chain: Any = None  # flexjoint.chain.ChainData for kind = "chain"
+    raw: MappingProxyType = field(default_factory=lambda: MappingProxyType({}), repr=False)
+
+    @property
+    def link_angles(self) -> tuple[str, ...]:
+        return tuple(link_angle(i) for i in range(1, self.n + 1))
+
+    def values(self, names) -> list[float]:
+        return [self.parameters[s] for s in names]
+
+
+# --------------------------------------------------------------------------- helpers
+
+
+class _Reader:
+    """Walks a TOML table and raises errors that name the file and the full key."""
+
+    def __init__(self, file: str):
+        self.file = file
+
+    def fail(self, key: str, message: str):
+        raise RobotFileError(self.file, key, message)
+
+    def table(self, data: Any, key: str, allowed: set[str] | None) -> dict:
+        if not isinstance(data, dict):
+            self.fail(key, f"expected a table, got {type(data).__name__}")
+        if allowed is not None:
+            for k in data:
+                if k not in allowed:
+                    near = difflib.get_close_matches(k, sorted(allowed), n=1)
+                    hint = f" (did you mean {near[0]!r}?)" if near else ""
+                    where = f"{key}.{k}" if key else k
+                    self.fail(where, f"unknown key{hint}; allowed: {', '.join(sorted(allowed))}")
+        return data
+
+    def require(self, data: dict, key: str, prefix: str = ""):
+        if key not in data:
+            self.fail(f"{prefix}{key}", "missing")
+        return data[key]
+
+    def expression(self, value: Any, key: str, allowed_names: set[str], forbidden: dict[str, str]):
+        try:
+            tree = expr.parse(value)
+        except expr.ExprError as exc:
+            self.fail(key, str(exc))
+        for name in sorted(expr.names(tree)):
+            if name in forbidden:
+                self.fail(key, f"{value!r} depends on {name!r}: {forbidden[name]}")
+            if name not in allowed_names:
+                near = difflib.get_close_matches(name, sorted(allowed_names), n=1)
+                hint = f" (did you mean {near[0]!r}?)" if near else ""
+                self.fail(key, f"{value!r} names an unknown symbol {name!r}{hint}")
+        return tree
+
+    def matrix(self, value: Any, key: str, rows: int, cols: int) -> list[list[Any]]:
+        if not isinstance(value, list) or len(value) != rows:
+            self.fail(key, f"expected {rows} rows (a list of lists), got {_shape(value)}")
+        for i, row in enumerate(value):
+            if not isinstance(row, list) or len(row) != cols:
+                self.fail(f"{key}[{i + 1}]", f"expected a row of {cols} entries, got {_shape(row)}")
+        return value
+
+    def vector(self, value: Any, key: str, length: int) -> list[Any]:
+        if not isinstance(value, list) or len(value) != length:
+            self.fail(key, f"expected a list of {length} entries, got {_shape(value)}")
+        return value
+
+    def number(self, value: Any, key: str, values=None) -> float:
+        try:
+            return expr.number(value, values)
+        except expr.ExprError as exc:
+            self.fail(key, str(exc))
+
+
+def _shape(value: Any) -> str:
+    if isinstance(value, list):
+        return f"a list of {len(value)}"
+    return type(value).__name__
+
+
+def _str(tree) -> str:
+    import ast
+
+    return ast.unparse(tree)
+
+
+# --------------------------------------------------------------------------- loading
+
+
+def available() -> list[str]:
+    """Names of the robots shipped with flexjoint."""
+    return sorted(p.stem for p in ROBOT_DIR.glob("*.toml"))
+
+
+def resolve(source: str | Path) -> Path:
+    """A shipped robot's name or a path to a TOML file -> the file's path."""
+    text = str(source)
+    if text in available():
+        return ROBOT_DIR / f"{text}.toml"
+    path = Path(text)
+    if path.suffix == ".toml" or path.exists():
+        if not path.is_file():
+            raise RobotFileError(text, "", "no such file")
+        return path
+    raise RobotFileError(text, "", f"not a shipped robot ({', '.join(available())}) nor a .toml file")
+
+
+def load_robot(
+    source: str | Path,
+    *,
+    payload: float | None = None,
+    parameter_set: str | None = None,
+    variant: str | None = None,
+) -> Robot:
+    """Read and validate a robot description.
+
+    `source` is a shipped robot's name (`"tomei1991"`) or a path to a TOML file.
+    `payload` (kg) selects the parameter set with that payload; `parameter_set` selects
+    one by name; neither selects the set marked `default = true`. `variant` applies one
+    of the file's `[variants.*]`.
+    """
+    path = resolve(source)
+    shown = path.name if path.parent == ROBOT_DIR else str(path)
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except tomllib.TOMLDecodeError as exc:
+        raise RobotFileError(shown, "", f"not valid TOML ({exc})") from None
+    except UnicodeDecodeError:
+        raise RobotFileError(shown, "", "not a UTF-8 text file") from None
+    return parse_robot(data, shown, payload=payload, parameter_set=parameter_set, variant=variant)
+
+
+def parse_robot(data: dict, file: str, *, payload=None, parameter_set=None, variant=None) -> Robot:
+    rd = _Reader(file)
+    rd.table(data, "", _TOP_KEYS)
+    name = rd.require(data, "name")
+    if not isinstance(name, str) or not name.isidentifier():
+        rd.fail("name", f"{name!r} must be an identifier (letters, digits, '_'), it names generated C")
+    kind = data.get("kind", "lumped")
+    if kind not in KINDS:
+        rd.fail("kind", f"{kind!r} is not one of {', '.join(KINDS)}")
+
+    sets, set_name, params = _parameters(rd, data, payload, parameter_set)
+
+    if kind == "chain":
+        from .chain import parse_chain  # the physical description
+
+        n, chain = parse_chain(rd, data, params)
+        fields: dict[str, Any] = {"chain": chain}
+        variants: dict = {}
+        base_variant = str(data.get("variant", "default"))
+        if variant not in (None, base_variant):
+            rd.fail("variants", f"variant {variant!r} requested, but a chain has none")
+        chosen = base_variant
+    else:
+        n = rd.require(data, "n")
+        if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+            rd.fail("n", f"{n!r} must be a positive whole number of joints")
+        model = dict(rd.table(rd.require(data, "model"), "model", _MODEL_KEYS))
+        variants = rd.table(data.get("variants", {}), "variants", None)
+        base_variant = str(data.get("variant", "default"))
+        chosen = base_variant if variant is None else variant
+        if chosen != base_variant:
+            if chosen not in variants:
+                rd.fail("variants", f"no variant {chosen!r}; the file has "
+                        f"{', '.join([base_variant, *variants])}")
+            v = rd.table(variants[chosen], f"variants.{chosen}", _VARIANT_KEYS)
+            model.update(rd.table(v.get("model", {}), f"variants.{chosen}.model", _MODEL_KEYS))
+        fields = _lumped_model(rd, model, n, params)
+
+    exp = _experiment(rd, data.get("experiment"), n, params, sets)
+    return Robot(
+        name=name,
+        kind=kind,
+        n=n,
+        file=file,
+        title=str(data.get("title", name)),
+        source=str(data.get("source", "")),
+        variant=chosen,
+        variants=(base_variant, *variants),
+        parameter_set=set_name,
+        parameter_sets=tuple(sets),
+        payloads=MappingProxyType({k: v.get("payload") for k, v in sets.items()}),
+        parameters=MappingProxyType(params),
+        experiment=exp,
+        raw=MappingProxyType(data),
+        **fields,
+    )
+
+
+def _parameters(rd: _Reader, data: dict, payload, parameter_set):
+    """Common values merged with the chosen set; every set must define the same names."""
+    common = rd.table(data.get("parameters", {}), "parameters", None)
+    raw_sets = rd.table(data.get("parameter_sets", {}), "parameter_sets", None)
+    values: dict[str, float] = {}
+    for k, v in common.items():
+        values[k] = rd.number(v, f"parameters.{k}")
+    sets: dict[str, dict] = {}
+    for sname, s in raw_sets.items():
+        s = rd.table(s, f"parameter_sets.{sname}", _SET_KEYS)
+        vals = rd.table(rd.require(s, "values", f"parameter_sets.{sname}."),
+                        f"parameter_sets.{sname}.values", None)
+        entry = {
+            "payload": None if "payload" not in s
+            else rd.number(s["payload"], f"parameter_sets.{sname}.payload"),
+            "default": bool(s.get("default", False)),
+            "values": {k: rd.number(v, f"parameter_sets.{sname}.values.{k}")
+                       for k, v in vals.items()},
+        }
+        sets[sname] = entry
+    if not sets:
+        sets["default"] = {"payload": None, "default": True, "values": {}}
+    # every set defines the same names: a name one set lacks is a missing parameter
+    all_names = set().union(*(s["values"] for s in sets.values()))
+    for sname, s in sets.items():
+        for missing in sorted(all_names - set(s["values"])):
+            other = next(o for o, t in sets.items() if missing in t["values"])
+            rd.fail(f"parameter_sets.{sname}.values.{missing}",
+                    f"missing parameter (set {other!r} defines it)")
+    for clash in sorted(all_names & set(values)):
+        rd.fail(f"parameters.{clash}", "defined both as a common value and in parameter_sets")
+
+    if parameter_set is not None:
+        if parameter_set not in sets:
+            rd.fail("parameter_sets", f"no set {parameter_set!r}; the file has {', '.join(sets)}")
+        chosen = parameter_set
+    elif payload is not None:
+        match = [k for k, s in sets.items() if s["payload"] is not None
+                 and abs(s["payload"] - float(payload)) < 1e-12]
+        if not match:
+            have = ", ".join(f"{k} ({s['payload']} kg)" for k, s in sets.items())
+            rd.fail("parameter_sets", f"no set with payload = {payload} kg; the file has {have}")
+        chosen = match[0]
+    else:
+        defaults = [k for k, s in sets.items() if s["default"]]
+        if len(defaults) > 1:
+            rd.fail("parameter_sets", f"more than one set has default = true: {', '.join(defaults)}")
+        chosen = defaults[0] if defaults else next(iter(sets))
+    values.update(sets[chosen]["values"])
+    for k in values:
+        if not k.isidentifier() or k in expr.FUNCTIONS or k in expr.CONSTANTS or _is_reserved(k):
+            rd.fail(f"parameters.{k}", "not usable as a symbol name (reserved or not an identifier)")
+    return sets, chosen, values
+
+
+# names SymPy's parser would read as something else than a plain symbol
+_RESERVED = {"E", "I", "N", "O", "Q", "S", "oo", "zoo", "nan", "beta", "gamma", "zeta",
+             "lambda", "Lambda", "lerchphi", "test", "re", "im", "sign", "ln", "diff"}
+
+
+def _is_reserved(name: str) -> bool:
+    import keyword
+
+    return keyword.iskeyword(name) or name in _RESERVED or name.startswith(("q1_", "q2_", "dq"))
+
+
+def _lumped_model(rd: _Reader, model: dict, n: int, params: dict) -> dict:
+    links = {link_angle(i) for i in range(1, n + 1)}
+    rotors = {rotor_angle(i): "the inertia and gravity depend on the link angles only (2), (3)"
+              for i in range(1, n + 1)}
+    allowed = links | set(params)
+    const_only = {q: "B3 must be constant (2)" for q in links} | rotors
+    out: dict[str, Any] = {}
+
+    def mat(key, rows, cols, forbid):
+        m = rd.matrix(rd.require(model, key, "model."), f"model.{key}", rows, cols)
+        return tuple(
+            tuple(_str(rd.expression(v, f"model.{key}[{i + 1}][{j + 1}]", allowed, forbid))
+                  for j, v in enumerate(row))
+            for i, row in enumerate(m)
+        )
+
+    out["B1"] = mat("B1", n, n, rotors)
+    out["B2"] = mat("B2", n, n, rotors)
+    # B3: a list (its diagonal) or a matrix whose off-diagonal entries are 0
+    b3 = rd.require(model, "B3", "model.")
+    if isinstance(b3, list) and b3 and all(isinstance(r, list) for r in b3):
+        rd.matrix(b3, "model.B3", n, n)
+        for i in range(n):
+            for j in range(n):
+                if i != j and not expr.is_zero_literal(
+                        rd.expression(b3[i][j], f"model.B3[{i + 1}][{j + 1}]", allowed, const_only)):
+                    rd.fail(f"model.B3[{i + 1}][{j + 1}]",
+                            f"{b3[i][j]!r}: B3 must be diagonal (2), off-diagonal entries are 0")
+        diag = [b3[i][i] for i in range(n)]
+    else:
+        diag = rd.vector(b3, "model.B3", n)
+    out["B3"] = tuple(_str(rd.expression(v, f"model.B3[{i + 1}]", allowed, const_only))
+                      for i, v in enumerate(diag))
+    # B must be symmetric: B1 entry by entry here when the text differs, symbolically in model.py
+    if "U1" in model and "e1" in model:
+        rd.fail("model.e1", "give either U1 or e1, not both")
+    if "U1" in model:
+        out["U1"] = _str(rd.expression(model["U1"], "model.U1", allowed, rotors))
+    elif "e1" in model:
+        vec = rd.vector(model["e1"], "model.e1", n)
+        out["e1"] = tuple(_str(rd.expression(v, f"model.e1[{i + 1}]", allowed, rotors))
+                          for i, v in enumerate(vec))
+    else:
+        out["U1"] = "0"
+    ke = rd.vector(rd.require(model, "Ke", "model."), "model.Ke", n)
+    stiff_const = {q: "the stiffnesses of Ke are constants (4)" for q in links} | rotors
+    out["Ke"] = tuple(
+        _str(rd.expression(v, f"model.Ke[{i + 1}]", set(params), stiff_const))
+        for i, v in enumerate(ke)
+    )
+    for i, k in enumerate(out["Ke"]):
+        value = rd.number(k, f"model.Ke[{i + 1}]", params)
+        if not value > 0:
+            rd.fail(f"model.Ke[{i + 1}]", f"stiffness {k} = {value:g} must be positive (4)")
+    if "F" in model:
+        out["F"] = _friction(rd, model["F"], n, params)
+    return out
+
+
+def _friction(rd: _Reader, value, n: int, params: dict):
+    """Viscous friction f = F q' (9): a list (diagonal of F) or a 2n x 2n matrix, symmetric PSD."""
+    import numpy as np
+
+    m = 2 * n
+    if isinstance(value, list) and value and all(isinstance(r, list) for r in value):
+        rows = rd.matrix(value, "model.F", m, m)
+    else:
+        diag = rd.vector(value, "model.F", m)
+        rows = [[diag[i] if i == j else 0 for j in range(m)] for i in range(m)]
+    num = np.array([[rd.number(v, f"model.F[{i + 1}][{j + 1}]", params) for j, v in enumerate(r)]
+                    for i, r in enumerate(rows)])
+    if not np.allclose(num, num.T, rtol=0, atol=1e-12 * max(1.0, np.abs(num).max())):
+        rd.fail("model.F", "friction matrix F must be symmetric (9)")
+    if np.linalg.eigvalsh(num).min() < -1e-12 * max(1.0, np.abs(num).max()):
+        rd.fail("model.F", "friction matrix F must be positive semidefinite, so that (11) holds")
+    return tuple(tuple(_str(expr.parse(v)) for v in r) for r in rows)
+
+
+def _experiment(rd: _Reader, data, n: int, params: dict, sets: dict) -> Experiment | None:
+    if data is None:
+        return None
+    data = rd.table(data, "experiment", _EXPERIMENT_KEYS)
+
+    def vec(key, default=None, positive=False):
+        v = data.get(key, default)
+        if v is None:
+            rd.fail(f"experiment.{key}", "missing")
+        if not isinstance(v, list):
+            v = [v] * n
+        v = rd.vector(v, f"experiment.{key}", n)
+        out = tuple(rd.number(x, f"experiment.{key}[{i + 1}]", params) for i, x in enumerate(v))
+        if positive and min(out) <= 0:
+            rd.fail(f"experiment.{key}", "gains must be positive")
+        return out
+
+    q1s = vec("q1_start", 0.0)
+    robust = rd.table(data.get("robust", {}), "experiment.robust", _ROBUST_KEYS)
+    plant = robust.get("plant_set")
+    if plant is not None and plant not in sets:
+        rd.fail("experiment.robust.plant_set", f"no set {plant!r}; the file has {', '.join(sets)}")
+    exp = Experiment(
+        KP=vec("KP", positive=True),
+        KD=vec("KD", positive=True),
+        q10=vec("q10"),
+        q1_start=q1s,
+        q2_start=vec("q2_start", list(q1s)),
+        dq1_start=vec("dq1_start", 0.0),
+        dq2_start=vec("dq2_start", 0.0),
+        dt=rd.number(data.get("dt", 1e-3), "experiment.dt"),
+        t_end=rd.number(data.get("t_end", 3.0), "experiment.t_end"),
+        robust_plant_set=plant,
+        robust_stiffness_scale=rd.number(robust.get("stiffness_scale", 1.0),
+                                         "experiment.robust.stiffness_scale"),
+    )
+    if not (exp.dt > 0 and exp.t_end > 0):
+        rd.fail("experiment.dt", "dt and t_end must be positive")
+    return exp
