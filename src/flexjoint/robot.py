@@ -318,7 +318,7 @@ def _parameters(rd: _Reader, data: dict, payload, parameter_set):
         match = [k for k, s in sets.items() if s["payload"] is not None
                  and abs(s["payload"] - float(payload)) < 1e-12]
         if not match:
-            have = ", ".join(f"{k} ({s['payload']} kg)" for k, s in sets.items())
+            have = ", ".join(f"{k} ({s['payload']:g} kg)" for k, s in sets.items())
             rd.fail("parameter_sets", f"no set with payload = {payload} kg; the file has {have}")
         chosen = match[0]
     else:
