@@ -1,0 +1,91 @@
+"""Theorem 1 and 2 numbers against independent computations."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import flexjoint as fj
+from flexjoint import theorem as th
+
+
+def test_Km_closed_form():
+    k, kp = 14210.0, 3000.0
+    lam = (2 * k + kp - math.sqrt(4 * k * k + kp * kp)) / 2  # 2x2 block [[k,-k],[-k,k+kp]]
+    assert th.Km([k, 29800.0, k], kp) == pytest.approx(lam, rel=1e-12)
+
+
+def test_min_scalar_kp_against_bisection():
+    ke = np.array([14210.0, 29800.0, 14210.0])
+    alpha = 5000.0
+    kp = th.min_scalar_kp(ke, alpha)
+    lo, hi = 0.0, 1e6  # bisection on the eigenvalue itself: an independent path
+    for _ in range(200):
+        mid = (lo + hi) / 2
+        lo, hi = (mid, hi) if th.Km(ke, mid) <= alpha else (lo, mid)
+    assert kp == pytest.approx(hi, rel=1e-9)
+    assert th.min_scalar_kp(ke, 20000.0) == math.inf  # alpha above min k_i: no KP can do it
+
+
+def test_alpha_tomei_is_a_bound(tomei):
+    a = th.alpha_bound(tomei)
+    rng = np.random.default_rng(1)
+    J = th.gravity_jacobian(tomei)
+    import sympy as sp
+
+    f = sp.lambdify([list(tomei.q1)], J, "numpy")
+    pts = rng.uniform(-10, 10, size=(20000, 3))  # far outside [-pi, pi]: periodicity
+    dense = max(np.linalg.norm(np.array(f(p), float), 2) for p in pts)
+    assert dense <= a.bound
+    assert a.sampled_max <= a.bound <= a.sampled_max * (1 + 1e-3)
+    # at q12 = q13 + q12 = pi/2 both sines are 1: [[a12 + a13, a13], [a13, a13]]
+    a12, a13 = tomei.values["a12"], tomei.values["a13"]
+    exact = np.linalg.norm(np.array([[a12 + a13, a13], [a13, a13]]), 2)
+    assert a.bound >= exact - 1e-9 and a.bound == pytest.approx(exact, rel=1e-3)
+
+
+def test_alpha_branch_and_bound_tightens(write_robot, two_link):
+    """U1 = g sin q cos q: the whole-torus enclosure gives 4g, the true sup is 2g."""
+    text = two_link().replace('U1 = "g1*sin(q1_1) + g2*sin(q1_1 + q1_2)"',
+                              'U1 = "g1*sin(q1_1)*cos(q1_1)"')
+    m = fj.derive(fj.load_robot(write_robot(text)))
+    a = th.alpha_bound(m, rtol=1e-4)
+    g1 = m.values["g1"]
+    assert 2 * g1 <= a.bound <= 2 * g1 * (1 + 1e-4) and a.boxes > 1
+
+
+def test_theorem1_tomei(tomei):
+    t = th.theorem1(tomei, 3000.0)
+    assert t["hypothesis_holds"] and t["Km"] > t["alpha"]
+    assert th.Km(t["Ke"], t["min_scalar_KP"]) == pytest.approx(t["alpha"], rel=1e-9)
+
+
+def test_equilibrium_exact_parameters_is_q0(tomei):
+    q10 = np.full(3, math.pi / 4)
+    p = tomei.parameter_vector()
+    q1b, q2b = th.equilibrium(tomei, q10, 3000.0, p)
+    assert np.allclose(q1b, q10, atol=1e-14)
+    assert np.allclose(q2b, th.rotor_set_point(tomei, q10, p), atol=1e-14)  # (22)
+
+
+def test_equilibrium_solves_34_35_and_obeys_remark(tomei):
+    names = [s.name for s in tomei.params]
+    m0 = fj.derive(fj.load_robot("tomei1991", payload=0))
+    plant = np.array(m0.parameter_vector())
+    for k in ("k1", "k2", "k3"):
+        plant[names.index(k)] *= 1.1
+    p_hat = np.array(tomei.parameter_vector())
+    q10 = np.full(3, math.pi / 4)
+    q1b, q2b = th.equilibrium(tomei, q10, 3000.0, plant, p_hat)
+    e1, _, ke = th._numeric_gravity(tomei)
+    k = ke(plant)
+    assert np.allclose(k * (q1b - q2b) + e1(q1b, plant), 0, atol=1e-9)  # (34)
+    q20h = th.rotor_set_point(tomei, q10, p_hat)
+    r35 = k * (q1b - q2b) - 3000.0 * (q2b - q20h) + e1(q10, p_hat)
+    assert np.allclose(r35, 0, atol=1e-9)  # (35)
+    alpha = th.alpha_bound(tomei, dict(zip(names, plant))).bound
+    q0 = np.concatenate([q10, q10 + e1(q10, plant) / k])
+    dist = np.linalg.norm(np.concatenate([q1b, q2b]) - q0)
+    assert 0 < dist <= th.remark_bound(tomei, q10, 3000.0, plant, p_hat, alpha)
