@@ -80,10 +80,12 @@ class AlphaBound:
 
 
 def gravity_jacobian(model: ElasticJointModel, values=None) -> sp.Matrix:
-    """de1/dq1 with numbers for the parameters (the Hessian of U1)."""
+    """de1/dq1 (the Hessian of U1), with numbers for the parameters unless values is False."""
+    J = model.e1.jacobian(model.q1)
+    if values is False:
+        return J
     subs = {s: float(v) for s, v in zip(model.params, model.parameter_vector(values))}
-    return sp.Matrix(model.n, model.n,
-                     lambda i, j: sp.expand(sp.diff(model.e1[i], model.q1[j]).subs(subs)))
+    return J.subs(subs).applyfunc(sp.expand)
 
 
 def _periodic(J: sp.Matrix, q1) -> bool:
@@ -146,82 +148,113 @@ def _interval(expr, lo, hi, col):
     raise UsageError(f"alpha: cannot bound {expr} (only sums, products, powers, sin and cos)")
 
 
-def alpha_bound(model: ElasticJointModel, values=None, *, rtol: float = 1e-3,
-                max_boxes: int = 200_000, samples: int = 4096, seed: int = 0) -> AlphaBound:
-    """Guaranteed alpha of (19): sup over q1 of ||de1/dq1||_2, to within rtol.
+class AlphaSolver:
+    """alpha of (19) for one model and any parameter vector; the SymPy work is done once.
 
     Interval arithmetic encloses every entry of de1/dq1 on a box of link angles; the
     spectral norm is monotone in the entrywise absolute value, so ||M||_2 with M the
     entrywise largest magnitude bounds the norm on the whole box. Boxes whose bound
     exceeds the best value found are split until bound <= (1 + rtol) * best value.
-    Angles enter through sin/cos only (checked), so the torus [-pi, pi]^d covers R^n.
+    Angles enter through sin/cos of integer combinations only (checked), so the torus
+    [-pi, pi]^d covers all of R^n.
     """
-    J = gravity_jacobian(model, values)
-    dims = sorted({s for x in J for s in x.free_symbols} & set(model.q1), key=model.q1.index)
-    if not dims:
-        v = float(np.linalg.norm(np.array(J, dtype=float), 2))
-        return AlphaBound(v, v, (0.0,) * model.n, 0, "constant de1/dq1")
-    if not _periodic(J, model.q1):
-        raise UsageError("alpha: e1 depends on the link angles other than through sin/cos of "
-                         "integer combinations, so (19) has no global bound")
-    col = {s: k for k, s in enumerate(dims)}
-    f = sp.lambdify([dims], J, "numpy")
-    entries = [[J[i, j] for j in range(model.n)] for i in range(model.n)]
 
-    def norms_at(points):  # (m, d) -> (m,) spectral norms
-        mats = np.array([np.array(f(p), dtype=float) for p in points])
+    def __init__(self, model: ElasticJointModel):
+        self.model = model
+        J = gravity_jacobian(model, False).applyfunc(sp.expand)
+        self.dims = sorted({s for x in J for s in x.free_symbols} & set(model.q1),
+                           key=model.q1.index)
+        if self.dims and not _periodic(J, model.q1):
+            raise UsageError("alpha: e1 depends on the link angles other than through sin/cos of "
+                             "integer combinations, so (19) has no global bound")
+        self.entries = [[J[i, j] for j in range(model.n)] for i in range(model.n)]
+        # columns: the angles that matter, then every parameter (a degenerate interval)
+        self.col = {s: k for k, s in enumerate((*self.dims, *model.params))}
+        self.f = sp.lambdify([list(self.dims), list(model.params)], J, "numpy")
+
+    def _norms_at(self, points, p):
+        mats = np.array([np.array(self.f(x, p), dtype=float) for x in points])
         return np.linalg.norm(mats, 2, axis=(1, 2))
 
-    def upper(lo, hi):
-        mag = np.empty((lo.shape[0], model.n, model.n))
-        for i, row in enumerate(entries):
+    def _upper(self, lo, hi, p):
+        n = self.model.n
+        P = np.broadcast_to(p, (lo.shape[0], len(p)))
+        LO, HI = np.hstack([lo, P]), np.hstack([hi, P])
+        mag = np.empty((lo.shape[0], n, n))
+        for i, row in enumerate(self.entries):
             for j, x in enumerate(row):
-                a, b = _interval(x, lo, hi, col)
+                a, b = _interval(x, LO, HI, self.col)
                 mag[:, i, j] = np.maximum(np.abs(a), np.abs(b))
         return np.linalg.norm(mag, 2, axis=(1, 2)) * (1 + 1e-12)  # margin for rounding
 
-    rng = np.random.default_rng(seed)
-    pts = rng.uniform(-math.pi, math.pi, size=(samples, len(dims)))
-    vals = norms_at(pts)
-    best, arg = float(vals.max()), pts[int(vals.argmax())]
-    lo = np.full((1, len(dims)), -math.pi)
-    hi = np.full((1, len(dims)), math.pi)
-    ub = upper(lo, hi)
-    evaluated = 1
-    while evaluated < max_boxes:
-        keep = ub > best * (1 + rtol)
-        if not keep.any():
-            break
-        lo, hi, ub = lo[keep], hi[keep], ub[keep]
-        order = np.argsort(-ub)[:512]  # split the worst boxes first
-        rest = np.setdiff1d(np.arange(lo.shape[0]), order)
-        slo, shi = lo[order], hi[order]
-        axis = np.argmax(shi - slo, axis=1)
-        mid = (slo[np.arange(len(order)), axis] + shi[np.arange(len(order)), axis]) / 2
-        lo1, hi1, lo2, hi2 = slo.copy(), shi.copy(), slo.copy(), shi.copy()
-        hi1[np.arange(len(order)), axis] = mid
-        lo2[np.arange(len(order)), axis] = mid
-        clo, chi = np.vstack([lo1, lo2]), np.vstack([hi1, hi2])
-        cub = upper(clo, chi)
-        centers = (clo + chi) / 2
-        cv = norms_at(centers)
-        evaluated += len(cub)
-        if cv.max() > best:
-            best, arg = float(cv.max()), centers[int(cv.argmax())]
-        lo, hi, ub = np.vstack([lo[rest], clo]), np.vstack([hi[rest], chi]), np.concatenate([ub[rest], cub])
-    bound = max(float(ub.max()) if ub.size else best, best)
-    full = [0.0] * model.n
-    for s, v in zip(dims, arg):
-        full[model.q1.index(s)] = float(v)
-    return AlphaBound(bound, best, tuple(full), evaluated,
-                      "interval branch and bound over [-pi, pi]^%d, rtol %g" % (len(dims), rtol))
+    def solve(self, p=None, *, rtol: float = 1e-3, max_boxes: int = 200_000,
+              samples: int = 1024, seed: int = 0) -> AlphaBound:
+        m, d = self.model, len(self.dims)
+        p = np.asarray(m.parameter_vector() if p is None else p, dtype=float)
+        if not d:
+            v = float(self._norms_at([[]], p)[0])
+            return AlphaBound(v, v, (0.0,) * m.n, 0, "constant de1/dq1")
+        rng = np.random.default_rng(seed)
+        pts = rng.uniform(-math.pi, math.pi, size=(samples, d))
+        vals = self._norms_at(pts, p)
+        best, arg = float(vals.max()), pts[int(vals.argmax())]
+        lo, hi = np.full((1, d), -math.pi), np.full((1, d), math.pi)
+        ub = self._upper(lo, hi, p)
+        evaluated = 1
+        while evaluated < max_boxes:
+            keep = ub > best * (1 + rtol)
+            if not keep.any():
+                break
+            lo, hi, ub = lo[keep], hi[keep], ub[keep]
+            order = np.argsort(-ub)[:512]  # split the worst boxes first
+            rest = np.setdiff1d(np.arange(lo.shape[0]), order)
+            rows = np.arange(len(order))
+            slo, shi = lo[order], hi[order]
+            axis = np.argmax(shi - slo, axis=1)
+            mid = (slo[rows, axis] + shi[rows, axis]) / 2
+            hi1, lo2 = shi.copy(), slo.copy()
+            hi1[rows, axis] = mid
+            lo2[rows, axis] = mid
+            clo, chi = np.vstack([slo, lo2]), np.vstack([hi1, shi])
+            cub = self._upper(clo, chi, p)
+            centers = (clo + chi) / 2
+            cv = self._norms_at(centers, p)
+            evaluated += len(cub)
+            if cv.max() > best:
+                best, arg = float(cv.max()), centers[int(cv.argmax())]
+            lo, hi = np.vstack([lo[rest], clo]), np.vstack([hi[rest], chi])
+            ub = np.concatenate([ub[rest], cub])
+        bound = max(float(ub.max()) if ub.size else best, best)
+        full = [0.0] * m.n
+        for s, v in zip(self.dims, arg):
+            full[m.q1.index(s)] = float(v)
+        return AlphaBound(bound, best, tuple(full), evaluated,
+                          f"interval branch and bound over [-pi, pi]^{d}, rtol {rtol:g}")
+
+
+def alpha_bound(model: ElasticJointModel, values=None, *, rtol: float = 1e-3,
+                max_boxes: int = 200_000, samples: int = 4096, seed: int = 0) -> AlphaBound:
+    """Guaranteed alpha of (19): sup over q1 of ||de1/dq1||_2, to within rtol (see AlphaSolver)."""
+    p = model.parameter_vector(values)
+    return AlphaSolver(model).solve(p, rtol=rtol, max_boxes=max_boxes, samples=samples, seed=seed)
 
 
 # --------------------------------------------------------------------------- Theorem 2
 
 
+_NUMERIC: dict[int, tuple] = {}
+
+
 def _numeric_gravity(model: ElasticJointModel):
-    """e1(q1; p) and de1/dq1(q1; p) as numpy functions."""
+    """e1(q1; p), de1/dq1(q1; p) and the diagonal of Ke(p) as numpy functions (cached)."""
+    hit = _NUMERIC.get(id(model))
+    if hit is not None and hit[0] is model:
+        return hit[1]
+    _NUMERIC[id(model)] = (model, _lambdify_gravity(model))
+    return _NUMERIC[id(model)][1]
+
+
+def _lambdify_gravity(model: ElasticJointModel):
     q1, p = list(model.q1), list(model.params)
     e1 = sp.lambdify([q1, p], list(model.e1), "numpy")
     J = sp.lambdify([q1, p], model.e1.jacobian(model.q1), "numpy")
