@@ -1,0 +1,221 @@
+"""`flexjoint simulate | build`: the compiled stages.
+
+`flexjoint simulate tomei1991` with no options is the paper's nominal Sec. V run (the
+robot file's [experiment] table); `--batch N --spread X` adds random starts around it.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from ..errors import UsageError
+from .common import add_robot_args, load, print_json
+
+
+def register(sub) -> None:
+    p = sub.add_parser("simulate", help="RK4 runs of the closed loop (9) + PD law (33), compiled",
+                       description="RK4 runs of the closed loop (9) under the PD law (21)/(33). "
+                       "With no options: the robot file's [experiment] (for tomei1991 the "
+                       "paper's nominal Sec. V run).")
+    add_robot_args(p)
+    g = p.add_argument_group("the run (defaults: the robot file's [experiment])")
+    g.add_argument("--dt", type=float, help="RK4 step (s)")
+    g.add_argument("--t-end", type=float, help="horizon (s)")
+    g.add_argument("--every", type=int, default=1, help="keep one sample in EVERY steps")
+    g.add_argument("--kp", help="K_P: a number (times I) or a comma list (the diagonal)")
+    g.add_argument("--kd", help="K_D: a number (times I) or a comma list (the diagonal)")
+    g.add_argument("--q10", help="link set point: a comma list, e.g. pi/4,pi/4,pi/4")
+    g.add_argument("--plant-set", help="the plant's parameter set (the controller keeps the "
+                   "robot's chosen set as its estimates, (33))")
+    g.add_argument("--stiffness-scale", type=float, default=1.0,
+                   help="scale the plant's stiffnesses (the paper's run 2: 1.1)")
+    b = p.add_argument_group("batch")
+    b.add_argument("--batch", type=int, default=1, help="number of trajectories")
+    b.add_argument("--spread", type=float, default=0.0,
+                   help="random starts: link and rotor angles moved together by normal offsets "
+                   "of this standard deviation (rad)")
+    b.add_argument("--seed", type=int, default=0, help="seed of the random starts")
+    b.add_argument("--threads", type=int, help="threads (default: all cores)")
+    b.add_argument("--engine", choices=("lanes", "casadi"), default="lanes",
+                   help="lanes: SIMD across trajectories (default); casadi: CasADi's rk4")
+    b.add_argument("--progress", action="store_true", default=None,
+                   help="show a bar on stderr (default: for long runs on a terminal)")
+    b.add_argument("--no-progress", dest="progress", action="store_false", help="never")
+    p.add_argument("--out", type=Path, help="write the samples to FILE.npz or FILE.csv")
+    p.set_defaults(func=cmd_simulate)
+
+    p = sub.add_parser("build", help="generate and compile the C code of a robot (once, cached)",
+                       description="Generate <robot>.c/.h, the .casadi files and the manifest "
+                       "of a robot file, and compile them with the batch driver. Shipped robots "
+                       "use generated/; others go to the cache, or to --out DIR/<robot>/.")
+    add_robot_args(p)
+    p.add_argument("--out", type=Path, help="write the generated code to OUT/<robot>/")
+    p.set_defaults(func=cmd_build)
+
+
+def _vector(text: str | None, n: int, name: str):
+    if text is None:
+        return None
+    from ..expr import ExprError, number
+
+    try:
+        vals = [number(t.strip()) for t in text.split(",")]
+    except ExprError as exc:
+        raise UsageError(f"--{name}: {exc}") from None
+    if len(vals) == 1:
+        vals = vals * n
+    if len(vals) != n:
+        raise UsageError(f"--{name} needs 1 or {n} numbers, got {len(vals)}")
+    return vals
+
+
+def cmd_simulate(args) -> int:
+    import numpy as np
+
+    from ..simulate import parameter_vector, simulate
+
+    robot = load(args)
+    n = robot.n
+    if args.batch < 1:
+        raise UsageError(f"--batch must be >= 1, got {args.batch}")
+    if args.out is not None and args.out.suffix not in (".npz", ".csv"):
+        raise UsageError(f"--out {args.out}: the name must end in .npz or .csv")
+    exp = robot.experiment
+    if exp is None:
+        raise UsageError(f"{robot.file} has no [experiment] table; simulate it from Python "
+                         "with x0, KP, KD, q10, dt, t_end")
+    x0 = np.array([*exp.q1_start, *exp.q2_start, *exp.dq1_start, *exp.dq2_start])
+    if args.batch > 1 or args.spread:
+        rng = np.random.default_rng(args.seed)
+        off = rng.normal(0.0, args.spread, (args.batch, n))
+        x0 = np.tile(x0, (args.batch, 1))
+        x0[:, :n] += off  # links and rotors together: the springs start as in the table
+        x0[:, n:2 * n] += off
+    params = None
+    estimates = None
+    if args.plant_set is not None or args.stiffness_scale != 1.0:
+        params = parameter_vector(robot, args.plant_set, args.stiffness_scale)
+        estimates = parameter_vector(robot)
+    dt = args.dt if args.dt is not None else exp.dt
+    t_end = args.t_end if args.t_end is not None else exp.t_end
+    steps = args.batch * max(1, round(t_end / dt)) if dt > 0 else 0
+    # a bar for long batches, on a terminal (or always with --progress)
+    progress = args.progress if args.progress is not None else \
+        steps >= 2e7 and sys.stderr.isatty()
+    sim = simulate(robot, x0=x0, params=params, estimates=estimates,
+                   KP=_vector(args.kp, n, "kp"), KD=_vector(args.kd, n, "kd"),
+                   q10=_vector(args.q10, n, "q10"), dt=args.dt, t_end=args.t_end,
+                   every=args.every, threads=args.threads, progress=progress or None,
+                   engine=args.engine)
+    if args.out is not None:
+        write_samples(sim, args.out, robot)
+    if args.json:
+        print_json(_summary(sim, robot))
+    else:
+        _print_summary(sim, robot, args.out)
+    return 0
+
+
+def _lists(a):
+    import numpy as np
+
+    a = np.asarray(a, dtype=float)
+    return [None if not np.isfinite(v) else float(v) for v in a] if a.ndim == 1 else \
+        [_lists(r) for r in a]
+
+
+def _summary(sim, robot) -> dict:
+    n = sim.n
+    fs = sim.final_state
+    one = sim.batch == 1
+
+    def pick(a):
+        return _lists(a[0] if one else a)
+
+    return {
+        "robot": robot.name, "variant": robot.variant, "parameter_set": robot.parameter_set,
+        "batch": sim.batch, "dt": sim.dt, "t_end": sim.t_end,
+        "steps": int(round(sim.t_end / sim.dt)), "seconds": sim.seconds,
+        "steps_per_second": sim.steps_per_second, "engine": sim.engine,
+        "q10": pick(sim.q10),
+        "final_state": {"q1": pick(fs[:, :n]), "q2": pick(fs[:, n:2 * n]),
+                        "dq1": pick(fs[:, 2 * n:3 * n]), "dq2": pick(fs[:, 3 * n:])},
+        "final_link_error": pick(sim.final_link_error),
+        "failed": [int(i) for i in sim.failed.nonzero()[0]],
+        "failed_at": [float(sim.failed_at[i]) for i in sim.failed.nonzero()[0]],
+    }
+
+
+def _print_summary(sim, robot, out) -> None:
+    import numpy as np
+
+    steps = int(round(sim.t_end / sim.dt))
+    print(f"{robot.name} (variant {robot.variant}, parameters {robot.parameter_set}): "
+          f"{sim.batch} run{'s' if sim.batch > 1 else ''} of {steps} RK4 steps, dt = {sim.dt:g} s, "
+          f"t_end = {sim.t_end:g} s, {sim.seconds:.3g} s ({sim.steps_per_second:.3g} steps/s)")
+    err = sim.final_link_error
+    if sim.batch == 1:
+        print("  q1(t_end)       = [" + ", ".join(f"{v:.6f}" for v in sim.final_state[0, :sim.n])
+              + "] rad")
+        print("  q1(t_end) - q10 = [" + ", ".join(f"{v:.3e}" for v in err[0]) + "] rad")
+    else:
+        ok = ~sim.failed
+        if ok.any():
+            print(f"  max |q1(t_end) - q10| over {int(ok.sum())} runs: "
+                  f"{np.max(np.abs(err[ok])):.3e} rad")
+    for i in sim.failed.nonzero()[0][:10]:
+        print(f"  run {i} turned non-finite at t = {sim.failed_at[i]:g} s and was stopped")
+    if sim.failed.sum() > 10:
+        print(f"  ... {int(sim.failed.sum()) - 10} more runs failed")
+    if out is not None:
+        print(f"  samples written to {out}")
+
+
+def write_samples(sim, path: Path, robot) -> None:
+    """.npz: every array of the Simulation; .csv: one row per run and sample time."""
+    import numpy as np
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    if path.suffix == ".npz":
+        np.savez_compressed(
+            path, t=sim.t, q1=sim.q1, q2=sim.q2, dq1=sim.dq1, dq2=sim.dq2, u=sim.u,
+            final_state=sim.final_state, failed=sim.failed, failed_at=sim.failed_at,
+            x0=sim.x0, params=sim.params, estimates=sim.estimates, KP=sim.KP, KD=sim.KD,
+            q10=sim.q10, dt=sim.dt, t_end=sim.t_end, robot=robot.name, variant=robot.variant)
+        return
+    n = sim.n
+    cols = ["run", "t"] + [f"{g}_{i + 1}" for g in ("q1", "q2", "dq1", "dq2", "u")
+                           for i in range(n)]
+    B, T = sim.batch, sim.t.size
+    data = np.concatenate([np.repeat(np.arange(B), T)[:, None], np.tile(sim.t, B)[:, None],
+                           sim.x().reshape(B * T, 4 * n), sim.u.reshape(B * T, n)], axis=1)
+    with open(path, "w") as fh:
+        fh.write(",".join(cols) + "\n")
+        np.savetxt(fh, data, delimiter=",", fmt=["%d", "%.9g"] + ["%.17g"] * (5 * n))
+
+
+def cmd_build(args) -> int:
+    from ..codegen import build_robot, inputs_hash, write_files
+    from ..compiled import artifacts, compile_library, generated_dir
+
+    robot = load(args)
+    if args.out is not None:
+        g = build_robot(robot)
+        folder = args.out / robot.name
+        write_files(g.files, folder)
+    else:
+        folder = artifacts(robot)
+    lib = compile_library(folder, robot.name)
+    gen = generated_dir()
+    shipped = gen is not None and folder.parent == gen
+    info = {"robot": robot.name, "variant": robot.variant, "inputs_sha256": inputs_hash(robot),
+            "sources": str(folder), "shipped": shipped, "library": str(lib)}
+    if args.json:
+        print_json(info)
+    else:
+        where = "shipped generated code" if shipped else "generated"
+        print(f"{robot.name} (variant {robot.variant}): {where} in {folder}")
+        print(f"  compiled library: {lib}")
+    sys.stdout.flush()
+    return 0
