@@ -9,7 +9,7 @@ import sys
 from ..errors import FlexjointError
 
 # each module defines register(subparsers); a subcommand's parser sets `func`
-COMMAND_MODULES = ("model_cmds", "theorem_cmds", "sim_cmds")
+COMMAND_MODULES = ("model_cmds", "theorem_cmds", "sim_cmds", "paper_cmds")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,0 +1,84 @@
+"""`flexjoint reproduce` (Sec. V) and `flexjoint montecarlo` (Theorem 2 under random plants)."""
+
+from __future__ import annotations
+
+from .common import print_json
+
+
+def register(sub) -> None:
+    p = sub.add_parser("reproduce", help="run Sec. V of the paper: fig2.png, results.json, report.md")
+    p.add_argument("--out", default="out", help="output folder (default: out)")
+    p.add_argument("--variant", help="B23 variant of tomei1991 (printed or a6)")
+    p.add_argument("--dt", type=float, default=1e-3)
+    p.add_argument("--t-end", type=float, default=10.0)
+    p.add_argument("--json", action="store_true", help="print results.json to stdout")
+    p.set_defaults(func=cmd_reproduce)
+
+    p = sub.add_parser("montecarlo", help="random payloads and stiffness errors against "
+                                          "Theorem 2's bound")
+    p.add_argument("robot", nargs="?", default="tomei1991")
+    p.add_argument("--n", type=int, default=1000, help="number of samples")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--variant")
+    p.add_argument("--payload", type=float, nargs=2, default=(0.0, 10.0), metavar=("LO", "HI"),
+                   help="payload ~ U(LO, HI) kg (default 0 10)")
+    p.add_argument("--stiffness", type=float, nargs=2, default=(0.8, 1.2), metavar=("LO", "HI"),
+                   help="per-joint stiffness scale ~ U(LO, HI) (default 0.8 1.2)")
+    p.add_argument("--t-end", type=float, default=20.0,
+                   help="horizon (s); the steady state is read at t_end (default 20)")
+    p.add_argument("--dt", type=float)
+    p.add_argument("--out", default="out")
+    p.add_argument("--dask", metavar="ADDRESS",
+                   help="run shards on a Dask distributed scheduler ('local' starts a LocalCluster)")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_montecarlo)
+
+
+def cmd_reproduce(args) -> int:
+    from ..paper import reproduce
+
+    r = reproduce(args.out, variant=args.variant, dt=args.dt, t_end=args.t_end)
+    if args.json:
+        print_json(r)
+        return 0
+    print((open(f"{args.out}/report.md").read()))
+    print(f"wrote {args.out}/fig2.png, {args.out}/results.json, {args.out}/report.md")
+    return 0
+
+
+def cmd_montecarlo(args) -> int:
+    from .. import montecarlo as mc
+
+    client = cluster = None
+    if args.dask:
+        try:
+            from dask.distributed import Client, LocalCluster
+        except ImportError:
+            from ..errors import UsageError
+
+            raise UsageError("--dask needs dask.distributed: pip install 'flexjoint[dask]'") from None
+        if args.dask == "local":
+            cluster = LocalCluster(n_workers=2, threads_per_worker=1)
+            client = Client(cluster)
+        else:
+            client = Client(args.dask)
+    try:
+        study = mc.run(args.robot, args.n, seed=args.seed, variant=args.variant,
+                       payload_range=tuple(args.payload), stiffness_range=tuple(args.stiffness),
+                       dt=args.dt, t_end=args.t_end, client=client)
+    finally:
+        if client is not None:
+            client.close()
+        if cluster is not None:
+            cluster.close()
+    npz, png = mc.save(study, args.out)
+    s = study.summary() | {"distributions": mc.distributions(args.payload, args.stiffness),
+                           "npz": str(npz), "png": str(png)}
+    if args.json:
+        print_json(s)
+    else:
+        print(f"{s['under_bound']} of {s['samples']} samples lie under their Theorem 2 bound "
+              f"({s['distributions']}, seed {s['seed']}); K_m > alpha for {s['hypothesis_holds']}; "
+              f"{s['failed']} failed; largest error/bound {s['max_ratio_error_to_bound']:.3g}")
+        print(f"wrote {npz} and {png}")
+    return 0 if s["all_under_bound"] and not s["failed"] else 1
