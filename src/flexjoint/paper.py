@@ -159,8 +159,9 @@ def plot_fig2(path: Path, sim, q10, q20, specs) -> None:
     n = len(q10)
     for b, spec in enumerate(specs):
         for i in range(n):
-            ax[b, 0].plot(sim.t, sim.q1[b, :, i] - q10[i], label=f"link {i + 1}")
-            ax[b, 1].plot(sim.t, sim.q2[b, :, i] - q20[i], label=f"rotor {i + 1}")
+            ls = ("-", "--", ":")[i % 3]  # links 1 and 3 start at the same error
+            ax[b, 0].plot(sim.t, sim.q1[b, :, i] - q10[i], ls=ls, label=f"link {i + 1}")
+            ax[b, 1].plot(sim.t, sim.q2[b, :, i] - q20[i], ls=ls, label=f"rotor {i + 1}")
         ax[b, 0].set_ylabel(f"{spec.name}\nq1 - q10 (rad)")
         ax[b, 1].set_ylabel("q2 - q20 (rad)")
         ax[b, 0].legend(loc="upper right", fontsize=8)
