@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 import tempfile
 import weakref
 from dataclasses import dataclass
@@ -33,10 +32,10 @@ import casadi as ca
 import sympy as sp
 
 from . import lanes
+from .compiled import GENERATOR_VERSION, KINDS, artifacts, inputs_hash, load_functions, write_files
 from .model import ElasticJointModel
 from .sxbridge import count_ops, to_sx
 
-KINDS = ("dyn", "pd", "closed_loop", "rk4", "energy", "lyapunov")
 IN_NAMES = {
     "dyn": ("x", "u", "p"),
     "pd": ("x", "p_hat", "KP", "KD", "q10"),
@@ -55,7 +54,6 @@ SUMMARY = {
     "energy": "T + U1 + U2, (1), (3), (4)",
     "lyapunov": "V = 1/2 q'^T B q' + P1(q) - P1(q0), (27)",
 }
-GENERATOR_VERSION = 1  # bump when the generated text changes for the same inputs
 
 
 # --------------------------------------------------------------------------- symbols
@@ -251,11 +249,6 @@ def functions_of(model: ElasticJointModel) -> dict[str, ca.Function]:
     return fn
 
 
-def load_functions(folder: Path, name: str) -> dict[str, ca.Function]:
-    """The six Functions from the `<name>_<kind>.casadi` files of a generated folder."""
-    return {k: ca.Function.load(str(folder / f"{name}_{k}.casadi")) for k in KINDS}
-
-
 def casadi_functions(model_or_robot) -> dict[str, ca.Function]:
     """The CasADi Functions of a model, a Robot, a shipped name or a robot file, keyed by
     kind (see the module table), for your own optimal control or integrators:
@@ -263,7 +256,6 @@ def casadi_functions(model_or_robot) -> dict[str, ca.Function]:
     loaded from its generated `.casadi` files (no SymPy); for a model, built from it."""
     if isinstance(model_or_robot, ElasticJointModel):
         return dict(functions_of(model_or_robot))
-    from .compiled import artifacts
     from .simulate import as_robot
 
     robot = as_robot(model_or_robot)
@@ -402,26 +394,6 @@ def generate(model: ElasticJointModel, *, inputs_hash: str, properties: dict | N
 
 # --------------------------------------------------------------------------- inputs, files
 
-PACKAGE = Path(__file__).parent
-# the library code whose text decides the generated files (plus the robot file itself)
-HASHED_SOURCES = ("robot.py", "expr.py", "model.py", "chain.py", "properties.py", "sxbridge.py",
-                  "codegen.py", "lanes.py", "csrc/fj_lanes_math.h")
-
-
-def inputs_hash(robot) -> str:
-    """sha256 of what generated/<robot>/ is made from: the robot description (its parsed
-    TOML, so comments do not count), the variant, and the source of the stages above."""
-    h = hashlib.sha256()
-    h.update(f"flexjoint codegen {GENERATOR_VERSION}\n".encode())
-    h.update(json.dumps(dict(robot.raw), sort_keys=True, default=str).encode())
-    h.update(f"\nvariant={robot.variant}\n".encode())
-    for rel in HASHED_SOURCES:
-        path = PACKAGE / rel
-        if path.is_file():
-            h.update(rel.encode() + b"\0" + hashlib.sha256(path.read_bytes()).digest())
-    return h.hexdigest()
-
-
 def stable_properties(report: dict) -> dict:
     """The property report without its timings, so that a rebuild gives the same bytes."""
     if isinstance(report, dict):
@@ -429,18 +401,6 @@ def stable_properties(report: dict) -> dict:
     if isinstance(report, list):
         return [stable_properties(v) for v in report]
     return report
-
-
-def write_files(files: dict[str, bytes], folder: Path) -> None:
-    """Write every file (atomically, each through a temporary name); drop stale ones."""
-    folder.mkdir(parents=True, exist_ok=True)
-    for old in folder.iterdir():
-        if old.is_file() and old.name not in files:
-            old.unlink()
-    for rel, data in sorted(files.items()):
-        tmp = folder / f".{rel}.tmp{os.getpid()}"
-        tmp.write_bytes(data)
-        os.replace(tmp, folder / rel)
 
 
 def write_artifacts(model: ElasticJointModel, folder: Path, *, inputs_hash: str,

@@ -28,13 +28,15 @@ from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
 
-from .errors import FlexjointError, UsageError
+from .errors import FlexjointError
 
 PACKAGE = Path(__file__).parent
 CSRC = PACKAGE / "csrc"
 DRIVER = CSRC / "fj_batch.c"
 CFLAGS = ("-O3", "-fPIC", "-shared", "-std=gnu11", "-fno-math-errno")
 LIBS = ("-lm", "-lpthread")
+GENERATOR_VERSION = 1  # bump when the generated text changes for the same inputs
+KINDS = ("dyn", "pd", "closed_loop", "rk4", "energy", "lyapunov")  # <robot>_<kind>
 _lock = threading.Lock()
 
 
@@ -64,6 +66,47 @@ def generated_dir() -> Path | None:
 
 # --------------------------------------------------------------------------- artifacts
 
+# the library code whose text decides the generated files (plus the robot file itself)
+HASHED_SOURCES = ("robot.py", "expr.py", "model.py", "chain.py", "properties.py", "sxbridge.py",
+                  "codegen.py", "lanes.py", "csrc/fj_lanes_math.h")
+
+
+def inputs_hash(robot) -> str:
+    """sha256 of what generated/<robot>/ is made from: the robot description (its parsed
+    TOML, so comments do not count), the variant, and the source of the stages above."""
+    h = hashlib.sha256()
+    h.update(f"flexjoint codegen {GENERATOR_VERSION}\n".encode())
+    h.update(json.dumps(dict(robot.raw), sort_keys=True, default=str).encode())
+    h.update(f"\nvariant={robot.variant}\n".encode())
+    for rel in HASHED_SOURCES:
+        path = PACKAGE / rel
+        if path.is_file():
+            h.update(rel.encode() + b"\0" + hashlib.sha256(path.read_bytes()).digest())
+    return h.hexdigest()
+
+
+
+def write_files(files: dict[str, bytes], folder: Path) -> None:
+    """Write every file (atomically, each through a temporary name); drop stale ones."""
+    folder.mkdir(parents=True, exist_ok=True)
+    for old in folder.iterdir():
+        if old.is_file() and old.name not in files:
+            old.unlink()
+    for rel, data in sorted(files.items()):
+        tmp = folder / f".{rel}.tmp{os.getpid()}"
+        tmp.write_bytes(data)
+        os.replace(tmp, folder / rel)
+
+
+
+def load_functions(folder: Path, name: str) -> dict:
+    """The six CasADi Functions from the `<name>_<kind>.casadi` files of a generated folder."""
+    import casadi as ca
+
+    return {k: ca.Function.load(str(folder / f"{name}_{k}.casadi")) for k in KINDS}
+
+
+
 
 def read_manifest(folder: Path) -> dict | None:
     try:
@@ -74,8 +117,6 @@ def read_manifest(folder: Path) -> dict | None:
 
 def artifacts(robot) -> Path:
     """The folder with <robot>.c, .h, *.casadi and manifest.json for this robot's model."""
-    from .codegen import inputs_hash
-
     h = inputs_hash(robot)
     gen = generated_dir()
     if gen is not None:
@@ -210,6 +251,14 @@ def load(path: Path, name: str) -> Library:
                    tuple(int(s.value) for s in sz))
 
 
+def external(folder: Path, name: str, kind: str):
+    """`<name>_<kind>` from the compiled library, as a CasADi Function (casadi.external):
+    the generated C itself, for checking it against other paths."""
+    import casadi as ca
+
+    return ca.external(f"{name}_{kind}", str(compile_library(folder, name)))
+
+
 _loaded: dict[Path, Library] = {}
 
 
@@ -220,8 +269,3 @@ def library(folder: Path, name: str) -> Library:
         if path not in _loaded:
             _loaded[path] = load(path, name)
         return _loaded[path]
-
-
-def check_name(name: str) -> None:
-    if not name.isidentifier():
-        raise UsageError(f"{name!r} is not a C identifier")

@@ -124,7 +124,7 @@ def emit(f: ca.Function, name: str, state_input: int = 0) -> Kernel:
         else:
             varying[v] = any(varying[a] for a in args)
     uses_in_step = set()
-    for op, v, args, _ in prog:
+    for _op, v, args, _ in prog:
         if varying[v]:
             uses_in_step.update(a for a in args if not varying[a])
     uses_in_step.update(v for _, _, v in outputs if not varying[v])

@@ -31,6 +31,12 @@ ENGINES = ("lanes", "casadi")
 # --------------------------------------------------------------------------- what to simulate
 
 
+def _is_model(obj) -> bool:
+    """isinstance(obj, ElasticJointModel) without importing SymPy: no model before model.py."""
+    mod = sys.modules.get("flexjoint.model")
+    return mod is not None and isinstance(obj, mod.ElasticJointModel)
+
+
 def as_robot(obj) -> Robot:
     """A shipped name, a path to a robot file, a Robot, or a model derived from a robot."""
     if isinstance(obj, Robot):
@@ -53,11 +59,9 @@ def _derive_cached(key: str, robot: Robot):
 
 def as_model(obj):
     """An ElasticJointModel for obj (derived once per robot description and variant)."""
-    from .model import ElasticJointModel
-
-    if isinstance(obj, ElasticJointModel):
+    if _is_model(obj):
         return obj
-    from .codegen import inputs_hash
+    from .compiled import inputs_hash
 
     robot = as_robot(obj)
     return _derive_cached(inputs_hash(robot), robot)
@@ -82,9 +86,7 @@ def parameter_vector(robot_or_model, parameter_set: str | None = None,
 
 
 def _robot_with_set(obj, parameter_set: str | None) -> Robot:
-    from .model import ElasticJointModel
-
-    if isinstance(obj, ElasticJointModel) and obj.robot is None:
+    if _is_model(obj) and obj.robot is None:
         if parameter_set not in (None, obj.parameter_set):
             raise UsageError(f"model {obj.name} has no robot file to take set "
                              f"{parameter_set!r} from")
@@ -101,10 +103,8 @@ def _robot_with_set(obj, parameter_set: str | None) -> Robot:
 
 def _stiffness_symbols(robot: Robot, obj) -> list[str]:
     """The parameters that are the stiffnesses k_i of Ke; anything else is ambiguous."""
-    from .model import ElasticJointModel
-
-    if isinstance(obj, ElasticJointModel) or robot.kind != "lumped":
-        m = obj if isinstance(obj, ElasticJointModel) else as_model(robot)
+    if _is_model(obj) or robot.kind != "lumped":
+        m = obj if _is_model(obj) else as_model(robot)
         ke = [m.Ke[i, i] for i in range(m.n)]
         names = [s.name if s.is_Symbol else None for s in ke]
         text = [str(s) for s in ke]
@@ -322,11 +322,11 @@ def _casadi_batch(a: np.ndarray, B: int) -> np.ndarray:
 
 def _source(robot):
     """(folder of generated code, name, the CasADi Functions, Robot or None)."""
-    from .codegen import functions_of, load_functions
-    from .compiled import artifacts
-    from .model import ElasticJointModel
+    from .compiled import artifacts, load_functions
 
-    if isinstance(robot, ElasticJointModel) and robot.robot is None:
+    if _is_model(robot) and robot.robot is None:
+        from .codegen import functions_of
+
         return _model_artifacts(robot), robot.name, functions_of(robot), None
     r = as_robot(robot)
     folder = artifacts(r)

@@ -1,0 +1,232 @@
+"""The generated C against an independent path: the SymPy model lambdified, B q'' = rhs
+solved by numpy (no Schur complement, no CasADi), the Lyapunov function (27) written out
+as in the paper. Plus: the build is deterministic and `build.py --check` sees stale files."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+import pytest
+import sympy as sp
+
+import flexjoint as fj
+from flexjoint import codegen, compiled, sxbridge
+
+REPO = Path(__file__).resolve().parents[1]
+BUILD = REPO / "derive" / "build.py"
+ROBOTS = sorted(fj.available())
+
+
+class SympyReference:
+    """The model's functions by lambdify + numpy, written from the paper's equations."""
+
+    def __init__(self, m):
+        n = self.n = m.n
+        q, dq = sp.Matrix(m.q), sp.Matrix(m.dq)
+        args = (*m.q, *m.dq, *m.params)
+        self._B = sp.lambdify(args, m.B, "numpy")
+        self._h = sp.lambdify(args, m.C * dq + m.KE * q + m.e + m.F * dq, "numpy")  # (9)
+        self._E = sp.lambdify(args, m.T + m.U1 + m.U2, "numpy")
+        self._e1 = sp.lambdify((*m.q1, *m.params), m.e1, "numpy")
+        self._ke = sp.lambdify(m.params, [m.Ke[i, i] for i in range(n)], "numpy")
+        # (27): V = 1/2 q'^T B q' + P1(q) - P1(q0), P1 = 1/2 (q-q0)^T K (q-q0) + U1 - q^T e(q10)
+        q10 = sp.Matrix(sp.symbols(f"r1:{n + 1}"))
+        KP = sp.Matrix(n, n, sp.symbols(f"kp1:{n * n + 1}"))  # row-major symbols
+        ref = dict(zip(m.q1, q10))
+        e1r = m.e1.subs(ref)
+        q0 = sp.Matrix.vstack(q10, q10 + sp.Matrix([e1r[i] / m.Ke[i, i] for i in range(n)]))
+        K = sp.Matrix(sp.BlockMatrix([[m.Ke, -m.Ke], [-m.Ke, m.Ke + KP]]))
+        e_ref = sp.Matrix.vstack(e1r, sp.zeros(n, 1))
+
+        def P1(qq, U1):
+            return (sp.Rational(1, 2) * (qq - q0).T * K * (qq - q0))[0, 0] + U1 \
+                - (qq.T * e_ref)[0, 0]
+
+        V = (sp.Rational(1, 2) * dq.T * m.B * dq)[0, 0] + P1(q, m.U1) - P1(q0, m.U1.subs(ref))
+        self._V = sp.lambdify((*args, *KP, *q10), V, "numpy")
+
+    def dyn(self, x, u, p):
+        n = self.n
+        B = np.array(self._B(*x, *p), dtype=float)
+        h = np.array(self._h(*x, *p), dtype=float).ravel()
+        ddq = np.linalg.solve(B, np.concatenate([np.zeros(n), u]) - h)  # (9), B q'' = rhs
+        return np.concatenate([x[2 * n:], ddq])
+
+    def pd(self, x, p_hat, KP, KD, q10):  # (33) with (22)
+        n = self.n
+        e1 = np.array(self._e1(*q10, *p_hat), dtype=float).ravel()
+        q20 = q10 + e1 / np.array(self._ke(*p_hat), dtype=float)
+        return -KP @ (x[n:2 * n] - q20) - KD @ x[3 * n:] + e1
+
+    def closed_loop(self, x, p, p_hat, KP, KD, q10):
+        return self.dyn(x, self.pd(x, p_hat, KP, KD, q10), p)
+
+    def rk4(self, x, p, p_hat, KP, KD, q10, dt):
+        f = lambda y: self.closed_loop(y, p, p_hat, KP, KD, q10)  # noqa: E731
+        k1 = f(x)
+        k2 = f(x + dt / 2 * k1)
+        k3 = f(x + dt / 2 * k2)
+        k4 = f(x + dt * k3)
+        return x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+    def energy(self, x, p):
+        return np.array([float(self._E(*x, *p))])
+
+    def lyapunov(self, x, p, KP, q10):
+        return np.array([float(self._V(*x, *p, *KP.ravel(), *q10))])
+
+
+def _random_inputs(m, rng):
+    n = m.n
+    p = np.array(m.parameter_vector()) * rng.uniform(0.9, 1.1, len(m.params))
+    p_hat = np.array(m.parameter_vector()) * rng.uniform(0.9, 1.1, len(m.params))
+    A = rng.normal(size=(n, n))
+    KP = 1000 * (np.eye(n) + 0.1 * (A + A.T))  # symmetric positive definite, not diagonal
+    KD = 100 * (np.eye(n) + 0.05 * (A @ A.T))
+    x = np.concatenate([rng.uniform(-np.pi, np.pi, 2 * n), rng.normal(0, 2, 2 * n)])
+    return {"x": x, "u": rng.normal(0, 50, n), "p": p, "p_hat": p_hat, "KP": KP, "KD": KD,
+            "q10": rng.uniform(-1, 1, n), "dt": np.array([1e-3])}
+
+
+def _close(a, b, rtol=1e-12):
+    a, b = np.asarray(a, dtype=float).ravel(), np.asarray(b, dtype=float).ravel()
+    scale = max(np.max(np.abs(b)), 1e-300)
+    assert np.max(np.abs(a - b)) <= rtol * scale, (np.max(np.abs(a - b)) / scale, a, b)
+
+
+@pytest.fixture(scope="module", params=ROBOTS)
+def setup(request):
+    robot = fj.load_robot(request.param)
+    m = fj.derive(robot)
+    return robot, m, SympyReference(m), compiled.artifacts(robot)
+
+
+@pytest.mark.parametrize("kind", codegen.KINDS)
+def test_compiled_functions_equal_sympy_lambdified(setup, kind):
+    """The generated C (casadi.external on the compiled library) = SymPy + numpy, 1e-12."""
+    robot, m, ref, folder = setup
+    f = compiled.external(folder, robot.name, kind)
+    rng = np.random.default_rng(1991)
+    for _ in range(20):
+        inp = _random_inputs(m, rng)
+        args = [inp[name] for name in codegen.IN_NAMES[kind]]
+        got = np.asarray(f(*args)).ravel()
+        want = getattr(ref, kind)(*[a[0] if name == "dt" else a
+                                    for name, a in zip(codegen.IN_NAMES[kind], args)])
+        _close(got, want)
+
+
+def test_lanes_kernel_equals_casadi_rk4(setup):
+    """The SIMD batch kernel (through simulate, one step) = CasADi's generated rk4."""
+    robot, m, ref, folder = setup
+    rk4 = compiled.external(folder, robot.name, "rk4")
+    rng = np.random.default_rng(7)
+    ins = [_random_inputs(m, rng) for _ in range(13)]  # 13: one full block of 8, one padded
+    stack = lambda k: np.array([i[k] for i in ins])  # noqa: E731
+    sim = fj.simulate(robot, x0=stack("x"), params=stack("p"), estimates=stack("p_hat"),
+                      KP=stack("KP"), KD=stack("KD"), q10=stack("q10"), dt=1e-3, t_end=1e-3,
+                      check_dt=False, engine="lanes")
+    for b, i in enumerate(ins):
+        want = np.asarray(rk4(i["x"], i["p"], i["p_hat"], i["KP"], i["KD"], i["q10"], 1e-3))
+        _close(sim.final_state[b], want)
+
+
+def test_casadi_functions_api_and_serialized_files(setup, tmp_path):
+    robot, m, ref, folder = setup
+    loaded = fj.casadi_functions(robot.name)
+    built = fj.casadi_functions(m)
+    assert sorted(loaded) == sorted(codegen.KINDS)
+    for kind in codegen.KINDS:
+        assert loaded[kind].name() == f"{robot.name}_{kind}"
+        assert [loaded[kind].name_in(i) for i in range(loaded[kind].n_in())] == \
+            list(codegen.IN_NAMES[kind])
+    inp = _random_inputs(m, np.random.default_rng(3))
+    for kind in codegen.KINDS:
+        args = [inp[k] for k in codegen.IN_NAMES[kind]]
+        _close(loaded[kind](*args), built[kind](*args), rtol=1e-14)
+    paths = codegen.save_functions(built, tmp_path)
+    again = ca.Function.load(str(next(p for p in paths if p.name.endswith("_dyn.casadi"))))
+    _close(again(inp["x"], inp["u"], inp["p"]), built["dyn"](inp["x"], inp["u"], inp["p"]),
+           rtol=0)
+
+
+def test_no_symbolic_inverse_in_the_dynamics(tomei):
+    """q'' comes from an LDL^T of the n x n link block: the SX graph stays small (a symbolic
+    inverse of the 6 x 6 B would be thousands of operations)."""
+    fn = codegen.build_functions(tomei)
+    assert fn["dyn"].n_instructions() < 400
+
+
+def test_bridge_converts_what_robot_files_use():
+    x, y = sp.symbols("x y")
+    exprs = [sp.Rational(3, 7) * x**3 / y**2, sp.sqrt(x) * sp.atan2(y, x), sp.Abs(y - 2) ** -1,
+             sp.exp(-x) * sp.log(y) + sp.tan(x) + sp.pi / 4, x ** sp.Rational(3, 2),
+             sp.cos(x + y) ** 2 - sp.sin(2 * x) / 3 + sp.Max(x, y) + sp.Min(x, 1)]
+    X, Y = ca.SX.sym("x"), ca.SX.sym("y")
+    f = ca.Function("f", [X, Y], sxbridge.to_sx(exprs, {x: X, y: Y}))
+    g = sp.lambdify((x, y), exprs, "numpy")
+    for xv, yv in ((0.7, 1.3), (2.1, 0.4), (1.0, 3.0)):
+        got = np.array([float(v) for v in f(xv, yv)])
+        _close(got, np.array(g(xv, yv), dtype=float), rtol=1e-14)
+
+
+def test_bridge_names_an_unsupported_function():
+    x = sp.Symbol("x")
+    with pytest.raises(fj.UsageError, match="besselj"):
+        sxbridge.to_sx([sp.besselj(0, x)], {x: ca.SX.sym("x")})
+    with pytest.raises(fj.UsageError, match="not an input"):
+        sxbridge.to_sx([x + sp.Symbol("z")], {x: ca.SX.sym("x")})
+
+
+def _build(out: Path, robots: Path, *extra, seed="0"):
+    env = {**os.environ, "PYTHONHASHSEED": seed}
+    return subprocess.run([sys.executable, str(BUILD), "--robots", str(robots), "--out", str(out),
+                           *extra], capture_output=True, text=True, env=env)
+
+
+@pytest.fixture(scope="module")
+def one_robot(tmp_path_factory):
+    d = tmp_path_factory.mktemp("robots")
+    shutil.copy(fj.robot.ROBOT_DIR / "tomei1991.toml", d)
+    return d
+
+
+def test_build_is_deterministic(one_robot, tmp_path):
+    """Two builds in two processes with different hash seeds give the same bytes."""
+    a, b = tmp_path / "a", tmp_path / "b"
+    assert _build(a, one_robot, seed="1").returncode == 0
+    assert _build(b, one_robot, seed="2").returncode == 0
+    files = sorted(p.relative_to(a) for p in a.rglob("*") if p.is_file())
+    assert files == sorted(p.relative_to(b) for p in b.rglob("*") if p.is_file())
+    assert Path("tomei1991/tomei1991.c") in files and Path("README.md") in files
+    for rel in files:
+        assert (a / rel).read_bytes() == (b / rel).read_bytes(), rel
+
+
+def test_check_detects_stale_files(one_robot, tmp_path):
+    out = tmp_path / "generated"
+    assert _build(out, one_robot).returncode == 0
+    assert _build(out, one_robot, "--check").returncode == 0
+    c_file = out / "tomei1991" / "tomei1991.c"
+    good = c_file.read_bytes()
+    c_file.write_bytes(good.replace(b"0.25", b"0.26", 1))  # a hand edit
+    res = _build(out, one_robot, "--check")
+    assert res.returncode == 1 and "tomei1991.c was edited" in res.stderr
+    c_file.write_bytes(good)
+    toml = one_robot / "tomei1991.toml"
+    text = toml.read_text()
+    try:  # the robot file changes, generated/ does not
+        toml.write_text(text.replace("a1 = 0.0840", "a1 = 0.0841", 1))
+        res = _build(out, one_robot, "--check")
+        assert res.returncode == 1 and "robot file or the generator changed" in res.stderr
+    finally:
+        toml.write_text(text)
+    (out / "orphan").mkdir()
+    res = _build(out, one_robot, "--check")
+    assert res.returncode == 1 and "orphan/" in res.stderr
