@@ -14,6 +14,7 @@ from types import MappingProxyType
 
 import sympy as sp
 
+from . import trigpoly
 from .errors import RobotFileError
 from .robot import Robot, link_angle, rotor_angle
 
@@ -134,11 +135,30 @@ def to_sympy(text: str, names: dict[str, sp.Symbol]) -> sp.Expr:
 
 
 def is_zero(x: sp.Expr) -> bool:
-    """Exact zero test: expansion first (cheap, term by term), trigonometric simplification after."""
+    """Exact zero test: the polynomial normal form first (term by term, see `trigpoly`),
+    expansion and trigonometric simplification only where that cannot decide."""
+    x = sp.sympify(x)
+    if x == 0:
+        return True
+    try:
+        ring = trigpoly.TrigRing(trigpoly.find_generators([x], _angles(x)), _angles(x))
+        if ring.is_zero(ring.from_expr(x)):
+            return True
+    except trigpoly.NotPolynomial:
+        pass
     x = sp.expand(x)
     if x == 0:
         return True
     return sp.simplify(sp.expand_trig(x)) == 0
+
+
+def _angles(*exprs) -> list[sp.Symbol]:
+    """Symbols that occur inside sin/cos: the coordinates of a trigonometric polynomial."""
+    out: dict = {}
+    for x in exprs:
+        for f in sp.sympify(x).atoms(sp.sin, sp.cos):
+            out.update(dict.fromkeys(sorted(f.free_symbols, key=lambda s: s.name)))
+    return list(out)
 
 
 def derive(robot: Robot) -> ElasticJointModel:
@@ -146,29 +166,76 @@ def derive(robot: Robot) -> ElasticJointModel:
     q1, q2, dq1, dq2 = symbols(robot.n)
     params = tuple(sp.Symbol(k) for k in sorted(robot.parameters, key=natural_key))
     if robot.kind == "chain":
-        from .chain import chain_energies
+        from .chain import chain_parts  # B assembled from link Jacobians, not a Hessian of T
 
-        T, U1, Ke_diag, F = chain_energies(robot, q1, q2, dq1, dq2, params)
-    else:
-        T, U1, Ke_diag, F = _lumped_energies(robot, q1, q2, dq1, dq2, params)
+        parts = chain_parts(robot, q1, q2, dq1, dq2, params)
+        return _assemble(robot, parts.ring, parts.B, parts.U1, parts.Ke, parts.F,
+                         q1, q2, dq1, dq2, params, T=parts.T, B_expr=parts.B_expr)
+    T, U1, Ke_diag, F = _lumped_energies(robot, q1, q2, dq1, dq2, params)
     return from_energies(robot, T, U1, Ke_diag, F, q1, q2, dq1, dq2, params)
+
+
+def model_ring(exprs, q1, q2, dq1, dq2, extra=()) -> trigpoly.TrigRing:
+    """The polynomial ring of a model: sin/cos of the link angles, velocities, angles, the rest."""
+    coords = list(q1) + list(q2) + list(extra)
+    found = trigpoly.find_generators(exprs, coords)
+    first = [f(x) for x in q1 for f in (sp.sin, sp.cos)] + list(dq1) + list(dq2)
+    rest = sorted((g for g in found if g not in first), key=lambda g: (not g.is_Symbol, str(g)))
+    return trigpoly.TrigRing(first + list(q1) + list(q2) + rest, coords)
 
 
 def from_energies(robot, T, U1, Ke_diag, F, q1, q2, dq1, dq2, params) -> ElasticJointModel:
     """The common second half for every kind: energies -> the matrices of (7)/(9)."""
-    n = len(q1)
-    q, dq = q1 + q2, dq1 + dq2
+    dq = dq1 + dq2
     B = sp.hessian(T, dq)  # (1): T = 1/2 q'^T B q'
+    try:
+        ring = model_ring([*B, U1], q1, q2, dq1, dq2)
+        Bp = [[ring.from_expr(B[i, j]) for j in range(B.cols)] for i in range(B.rows)]
+        U1p = ring.from_expr(U1)
+    except trigpoly.NotPolynomial:  # not a trigonometric polynomial: SymPy all the way
+        return _assemble_expr(robot, T, B, U1, Ke_diag, F, q1, q2, dq1, dq2, params)
+    return _assemble(robot, ring, Bp, U1p, Ke_diag, F, q1, q2, dq1, dq2, params,
+                     T=T, B_expr=B, U1_expr=U1)
+
+
+def _assemble(robot, ring, Bp, U1p, Ke_diag, F, q1, q2, dq1, dq2, params, *, T=None,
+              B_expr=None, U1_expr=None) -> ElasticJointModel:
+    """B and U1 as ring polynomials -> C (13) and e (8) exactly, then the model."""
+    q, dq = q1 + q2, dq1 + dq2
+    m = len(q)
+    Cp = christoffel_poly(ring, Bp, q, dq)
+    conv = ring.to_expr
+    B = B_expr if B_expr is not None else sp.Matrix(m, m, lambda i, j: conv(Bp[i][j]))
+    C = sp.Matrix(m, m, lambda i, j: conv(Cp[i][j]))
+    U1 = U1_expr if U1_expr is not None else conv(U1p)
+    if U1_expr is not None:
+        e = sp.Matrix([sp.diff(U1, x) for x in q])  # (8)
+    else:
+        e = sp.Matrix([conv(ring.reduce(ring.diff(U1p, x))) for x in q])  # (8)
+    if T is None:
+        T = sp.Rational(1, 2) * (sp.Matrix(dq).T * B * sp.Matrix(dq))[0, 0]
+    return _model(robot, T, U1, B, C, e, Ke_diag, F, q1, q2, dq1, dq2, params)
+
+
+def _assemble_expr(robot, T, B, U1, Ke_diag, F, q1, q2, dq1, dq2, params):
+    q, dq = q1 + q2, dq1 + dq2
+    e = sp.Matrix([sp.diff(U1, x) for x in q])  # (8)
+    return _model(robot, T, U1, B, _christoffel_expr(B, q, dq), e, Ke_diag, F,
+                  q1, q2, dq1, dq2, params)
+
+
+def _model(robot, T, U1, B, C, e, Ke_diag, F, q1, q2, dq1, dq2, params) -> ElasticJointModel:
+    n = len(q1)
+    q = q1 + q2
     Ke = sp.diag(*Ke_diag)
     dq12 = sp.Matrix(q1) - sp.Matrix(q2)
     U2 = sp.Rational(1, 2) * (dq12.T * Ke * dq12)[0, 0]  # (4)
     KE = sp.hessian(U2, q)  # (5)
-    e = sp.Matrix([sp.diff(U1, x) for x in q])  # (8)
     return ElasticJointModel(
         name=robot.name, n=n, variant=robot.variant, parameter_set=robot.parameter_set,
         file=robot.file, q1=q1, q2=q2, dq1=dq1, dq2=dq2, params=params,
         values=MappingProxyType(dict(robot.parameters)),
-        T=T, U1=U1, U2=U2, B=sp.ImmutableMatrix(B), C=sp.ImmutableMatrix(christoffel(B, q, dq)),
+        T=T, U1=U1, U2=U2, B=sp.ImmutableMatrix(B), C=sp.ImmutableMatrix(C),
         Ke=sp.ImmutableMatrix(Ke), KE=sp.ImmutableMatrix(KE), e=sp.ImmutableMatrix(e),
         F=sp.ImmutableMatrix(F if F is not None else sp.zeros(2 * n, 2 * n)), robot=robot,
     )
@@ -176,6 +243,43 @@ def from_energies(robot, T, U1, Ke_diag, F, q1, q2, dq1, dq2, params) -> Elastic
 
 def christoffel(B: sp.Matrix, q, dq) -> sp.Matrix:
     """(13): C_ij = 1/2 sum_k (dB_ij/dq_k + dB_ik/dq_j - dB_jk/dq_i) q'_k."""
+    try:
+        ring = trigpoly.TrigRing(trigpoly.find_generators([*B, *q, *dq], q), q)
+        Bp = [[ring.from_expr(B[i, j]) for j in range(B.cols)] for i in range(B.rows)]
+    except trigpoly.NotPolynomial:
+        return _christoffel_expr(B, q, dq)
+    Cp = christoffel_poly(ring, Bp, q, dq)
+    return sp.Matrix(len(q), len(q), lambda i, j: ring.to_expr(Cp[i][j]))
+
+
+def christoffel_poly(ring: trigpoly.TrigRing, B, q, dq):
+    """(13) on polynomials: one derivative dB/dq_k per coordinate, B symmetric."""
+    m = len(q)
+    dB = []  # dB[k][i][j] = dB_ij/dq_k for j >= i; None where B does not depend on q_k
+    for x in q:
+        d = [[ring.diff(B[i][j], x) if j >= i else None for j in range(m)] for i in range(m)]
+        dB.append(d if any(d[i][j] for i in range(m) for j in range(i, m)) else None)
+
+    def get(k, i, j):
+        if dB[k] is None:
+            return {}
+        return dB[k][i][j] if j >= i else dB[k][j][i]
+
+    C = [[None] * m for _ in range(m)]
+    half = sp.Rational(1, 2)
+    for i in range(m):
+        for j in range(m):
+            acc: dict = {}
+            for k in range(m):
+                gam = trigpoly.add(get(k, i, j), get(j, i, k), trigpoly.scale(get(i, j, k), -1))
+                if gam:
+                    trigpoly.add_into(acc, ring.times_gen(gam, dq[k]))
+            C[i][j] = ring.reduce(trigpoly.scale(trigpoly.strip(acc), half))
+    return C
+
+
+def _christoffel_expr(B: sp.Matrix, q, dq) -> sp.Matrix:
+    """(13) with SymPy expressions, for entries that are not trigonometric polynomials."""
     m = len(q)
     dB = [B.diff(x) for x in q]  # dB[k] = dB/dq_k, one derivative per coordinate
     zero = [all(v == 0 for v in d) for d in dB]

@@ -1,0 +1,431 @@
+"""Exact sparse polynomials in sin/cos of angles and other atoms, with the derivations d/dq.
+
+The model's entries are polynomials over QQ in generators such as sin(q1_2), cos(q1_2),
+q1_2, dq1_2, parameters and constant atoms (1/k1, sqrt(2)). Everything the proofs need
+(sums, products, d/dq, setting velocities to zero, substituting q1 -> q10) is exact
+arithmetic on these polynomials, so a residual is proven zero when its normal form is the
+empty polynomial, term by term, without `sympy.simplify`.
+
+Normal form: every pair (sin u, cos u) is reduced with sin(u)**2 -> 1 - cos(u)**2, and
+every pair (x, 1/x) with x * (1/x) -> 1. Both rewrites replace a term by an equal value, so
+"normal form is 0" proves "expression is 0". For angles q1_1 .. q1_n that are independent
+(a chain), the normal form is canonical: a polynomial in sin/cos of independent angles that
+vanishes identically reduces to 0. Sums of angles (sin(q1_2 + q1_3) next to sin(q1_2)) make
+it incomplete, never unsound; callers then fall back to `sympy.simplify`.
+
+Monomials are packed into one Python int, `W` bits of exponent per generator, so a monomial
+product is an integer addition.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Sequence
+from functools import cmp_to_key
+from math import comb
+
+import sympy as sp
+from sympy.polys.domains import QQ
+
+W = 16  # bits of exponent per generator
+MASK = (1 << W) - 1
+_MPQ = QQ.dtype
+
+
+class NotPolynomial(ValueError):
+    """An expression is not a polynomial in the ring's generators (e.g. exp(q), 1/cos(q))."""
+
+
+def _coef(x) -> _MPQ:
+    if isinstance(x, _MPQ):
+        return x
+    if isinstance(x, int):
+        return _MPQ(x)
+    if isinstance(x, sp.Rational):
+        return _MPQ(int(x.p), int(x.q))
+    if isinstance(x, sp.Float):
+        r = sp.Rational(repr(float(x)))  # the decimal the user wrote, exactly
+        return _MPQ(int(r.p), int(r.q))
+    if hasattr(x, "numerator") and hasattr(x, "denominator"):  # fractions.Fraction
+        return _MPQ(int(x.numerator), int(x.denominator))
+    raise NotPolynomial(f"not a rational coefficient: {x!r}")
+
+
+def _linear_in(u: sp.Expr, coords: set) -> dict | None:
+    """u = sum c_k q_k + c0 with rational c_k: {q_k: c_k}, or None."""
+    out = {}
+    for q in u.free_symbols & coords:
+        c = sp.diff(u, q)
+        if not c.is_Rational:
+            return None
+        out[q] = c
+    rest = sp.expand(u - sum(c * q for q, c in out.items()))
+    if rest.free_symbols & coords:
+        return None
+    return out
+
+
+def find_generators(exprs: Iterable[sp.Expr], coords: Sequence[sp.Symbol],
+                    max_gens: int = 400) -> list[sp.Expr]:
+    """Atoms of `exprs` that become ring generators; raises NotPolynomial if they do not close.
+
+    Symbols; sin(u), cos(u) with u linear in the coordinates (each brings its partner);
+    sub-expressions free of the coordinates that are not rational numbers (constant atoms:
+    1/k1, sqrt(2), cos(3/10), pi); any other atom that depends on the coordinates (exp(q),
+    1/cos(q), sqrt(1 + cos(q))) together with the atoms of its derivatives, as long as that
+    family closes under d/dq.
+    """
+    cs = set(coords)
+    found: dict[sp.Expr, None] = {}
+    todo: list[sp.Expr] = []
+
+    def walk(x: sp.Expr):
+        if x.is_Rational or x in found:
+            return
+        if x.is_Symbol:
+            found[x] = None
+            return
+        if x.is_Add or x.is_Mul:
+            for a in x.args:
+                walk(a)
+            return
+        if x.is_Pow:
+            b, e = x.args
+            if e.is_Integer and e > 0:
+                walk(b)
+                return
+        if isinstance(x, (sp.sin, sp.cos)) and x.args[0].free_symbols & cs \
+                and _linear_in(x.args[0], cs) is not None:
+            found[sp.sin(x.args[0])] = None
+            found[sp.cos(x.args[0])] = None
+            return
+        if x.is_Pow and x.args[1].is_Integer and x.args[1] < -1:
+            walk(x.args[0] ** -1)  # b**-2 = (1/b)**2
+            return
+        found[x] = None  # an atom: constant (1/k1, sqrt(2)) or a function of the coordinates
+        if x.is_Pow and x.args[1] == -1:
+            walk(x.args[0])  # its partner: b * (1/b) -> 1
+        if x.free_symbols & cs:
+            todo.append(x)
+
+    for e in exprs:
+        walk(sp.sympify(e))
+    while todo:  # close the family of coordinate-dependent atoms under differentiation
+        x = todo.pop()
+        for q in x.free_symbols & cs:
+            walk(sp.diff(x, q))
+        if len(found) > max_gens:
+            raise NotPolynomial("the atoms do not close under differentiation")
+    return list(found)
+
+
+class TrigRing:
+    """Generators, their derivatives with respect to the coordinates, and the rewrite pairs."""
+
+    def __init__(self, gens: Sequence[sp.Expr], coords: Sequence[sp.Symbol]):
+        self.gens = list(dict.fromkeys(gens))
+        self.coords = list(coords)
+        self.index = {g: i for i, g in enumerate(self.gens)}
+        self.unit = [1 << (W * i) for i in range(len(self.gens))]
+        self._powers: dict = {}  # (generator, exponent) -> SymPy power, for to_expr
+        self._rank: dict = {}
+        cs = set(self.coords)
+        # d gen / d coord as a polynomial, only where non-zero: dtab[coord] = [(i, poly), ...]
+        self.dtab: dict[sp.Symbol, list[tuple[int, dict]]] = {q: [] for q in self.coords}
+        generic: list[int] = []
+        self.pairs: list[tuple[int, int]] = []  # (sin u, cos u)
+        self.inverse: list[tuple[int, int]] = []  # (x, 1/x)
+        for i, g in enumerate(self.gens):
+            if g.is_Symbol and g in cs:
+                self.dtab[g].append((i, {0: _MPQ(1)}))
+            elif isinstance(g, sp.sin) and (not g.args[0].free_symbols & cs
+                                            or _linear_in(g.args[0], cs) is not None):
+                u = g.args[0]
+                j = self.index.get(sp.cos(u))
+                if j is not None:
+                    self.pairs.append((i, j))
+                for q, c in (_linear_in(u, cs) or {}).items():
+                    self.dtab[q].append((i, {self.unit[j]: _coef(c)}))
+            elif isinstance(g, sp.cos) and u_has(g, cs) and _linear_in(g.args[0], cs) is not None:
+                u = g.args[0]
+                j = self.index[sp.sin(u)]
+                for q, c in (_linear_in(u, cs) or {}).items():
+                    self.dtab[q].append((i, {self.unit[j]: -_coef(c)}))
+            elif g.free_symbols & cs and not (isinstance(g, (sp.sin, sp.cos))
+                                              and _linear_in(g.args[0], cs) is not None):
+                generic.append(i)  # d/dq by SymPy, once, below
+            if g.is_Pow and g.args[1] == -1 and g.args[0] in self.index:
+                self.inverse.append((self.index[g.args[0]], i))
+        for i in generic:
+            g = self.gens[i]
+            for q in g.free_symbols & cs:
+                d = self.from_expr(sp.diff(g, q))
+                if d:
+                    self.dtab[q].append((i, d))
+
+    # ------------------------------------------------------------------ conversion
+
+    def gen(self, g: sp.Expr) -> dict:
+        return {self.unit[self.index[g]]: _MPQ(1)}
+
+    def const(self, c) -> dict:
+        c = _coef(c)
+        return {0: c} if c else {}
+
+    def from_expr(self, x: sp.Expr) -> dict:
+        """An expression -> polynomial (expanded in the ring, linear time on expanded input)."""
+        index, unit = self.index, self.unit
+
+        def conv(x) -> dict:
+            i = index.get(x)
+            if i is not None:
+                return {unit[i]: _MPQ(1)}
+            if x.is_Rational:
+                return self.const(x)
+            if x.is_Add:
+                out: dict = {}
+                for a in x.args:
+                    add_into(out, conv(a))
+                return strip(out)
+            if x.is_Mul:
+                p = {0: _MPQ(1)}
+                for a in x.args:
+                    p = mul(p, conv(a))
+                return p
+            if x.is_Pow:
+                b, e = x.args
+                if e.is_Integer and e > 0:
+                    return power(conv(b), int(e))
+                if e.is_Integer and e < -1 and b ** -1 in index:
+                    return power(conv(b ** -1), int(-e))
+            if x.is_Float:
+                return self.const(x)
+            raise NotPolynomial(f"{x} is not a polynomial in the ring's generators")
+
+        return conv(sp.sympify(x))
+
+    def to_expr(self, p: dict) -> sp.Expr:
+        """The polynomial as a canonical SymPy sum (the same object SymPy would build).
+
+        Each term is built with `Mul._from_args` from its factors in SymPy's canonical
+        order, ranked once per ring, which is what makes large conversions cheap.
+        """
+        powers, rank = self._powers, self._rank
+        decoded = []
+        new = False
+        for m, c in p.items():
+            fs = []
+            i = 0
+            while m:
+                e = m & MASK
+                if e:
+                    f = powers.get((i, e))
+                    if f is None:
+                        f = powers[(i, e)] = self.gens[i] ** e
+                        new = True
+                    fs.append(f)
+                m >>= W
+                i += 1
+            decoded.append((c, fs))
+        if new:
+            order = sorted(powers.values(), key=cmp_to_key(sp.Basic.compare))
+            rank.clear()
+            rank.update({f: k for k, f in enumerate(order)})
+        terms = []
+        for c, fs in decoded:
+            r = sp.Rational(int(c.numerator), int(c.denominator))
+            simple = all(_plain(f) for f in fs)
+            if not simple:  # constant atoms such as 1/k or sqrt(2): let SymPy combine them
+                terms.append(sp.Mul(r, *fs))
+                continue
+            if len(fs) > 1:
+                fs.sort(key=rank.__getitem__)
+            if r == 1:
+                terms.append(fs[0] if len(fs) == 1 else sp.Mul._from_args(fs) if fs else r)
+            else:
+                terms.append(sp.Mul._from_args([r, *fs]) if fs else r)
+        return sp.Add(*terms)
+
+    # ------------------------------------------------------------------ calculus
+
+    def diff(self, p: dict, q: sp.Symbol) -> dict:
+        """d p / d q by the chain rule over the generators (a derivation of the ring)."""
+        out: dict = {}
+        get = out.get
+        for i, D in self.dtab.get(q, ()):
+            shift, u = W * i, self.unit[i]
+            Ditems = list(D.items())
+            for m, c in p.items():
+                e = (m >> shift) & MASK
+                if e:
+                    base, ce = m - u, c * e
+                    for md, cd in Ditems:
+                        k = base + md
+                        out[k] = get(k, 0) + ce * cd
+        return strip(out)
+
+    def diff_gen(self, p: dict, g: sp.Expr) -> dict:
+        """Partial derivative with respect to one generator (e.g. a velocity dq1_2)."""
+        i = self.index.get(g)
+        if i is None:
+            return {}
+        shift, u = W * i, self.unit[i]
+        out = {}
+        for m, c in p.items():
+            e = (m >> shift) & MASK
+            if e:
+                out[m - u] = c * e
+        return out
+
+    def times_gen(self, p: dict, g: sp.Expr, power_: int = 1) -> dict:
+        u = self.unit[self.index[g]] * power_
+        return {m + u: c for m, c in p.items()}
+
+    def drop(self, p: dict, gens: Iterable[sp.Expr]) -> dict:
+        """p with the given generators set to zero (e.g. C with q1' = 0)."""
+        shifts = [W * self.index[g] for g in gens if g in self.index]
+        return {m: c for m, c in p.items() if not any((m >> s) & MASK for s in shifts)}
+
+    def depends_on(self, p: dict, gens: Iterable[sp.Expr]) -> bool:
+        shifts = [W * self.index[g] for g in gens if g in self.index]
+        return any((m >> s) & MASK for m in p for s in shifts)
+
+    def substitute(self, p: dict, images: dict[sp.Expr, dict]) -> dict:
+        """The ring homomorphism generator -> image (others fixed)."""
+        img = {self.index[g]: v for g, v in images.items() if g in self.index}
+        out: dict = {}
+        cache: dict = {}
+        for m, c in p.items():
+            rest, prod = m, {0: c}
+            for i, v in img.items():
+                e = (m >> (W * i)) & MASK
+                if e:
+                    rest -= e << (W * i)
+                    key = (i, e)
+                    if key not in cache:
+                        cache[key] = power(v, e)
+                    prod = mul(prod, cache[key])
+            for k, v in prod.items():
+                out[k + rest] = out.get(k + rest, 0) + v
+        return strip(out)
+
+    # ------------------------------------------------------------------ normal form
+
+    def reduce(self, p: dict) -> dict:
+        """Normal form: sin(u)**2 -> 1 - cos(u)**2 for each pair, x * (1/x) -> 1."""
+        if not (self.pairs or self.inverse) or not p:
+            return p
+        out: dict = {}
+        get = out.get
+        pairs, inverse = self.pairs, self.inverse
+        for m, c in p.items():
+            for i, j in inverse:
+                a, b = (m >> (W * i)) & MASK, (m >> (W * j)) & MASK
+                k = min(a, b)
+                if k:
+                    m -= (k << (W * i)) + (k << (W * j))
+            terms = [(m, c)]
+            for si, ci in pairs:
+                e = (m >> (W * si)) & MASK
+                if e < 2:
+                    continue
+                k = e // 2
+                new = []
+                for mm, cc in terms:
+                    base = mm - ((2 * k) << (W * si))
+                    for j in range(k + 1):
+                        b = comb(k, j) * (-1 if j % 2 else 1)
+                        new.append((base + ((2 * j) << (W * ci)), cc * b))
+                terms = new
+            for mm, cc in terms:
+                out[mm] = get(mm, 0) + cc
+        return strip(out)
+
+    def is_zero(self, p: dict) -> bool:
+        return not self.reduce(p)
+
+
+def _plain(f: sp.Expr) -> bool:
+    """A factor SymPy's Mul keeps as it is: x, sin(u), cos(u) or a positive power of one."""
+    if f.is_Pow:
+        b, e = f.args
+        return e.is_Integer and e > 0 and (b.is_Symbol or isinstance(b, (sp.sin, sp.cos)))
+    return f.is_Symbol or isinstance(f, (sp.sin, sp.cos))
+
+
+def u_has(g: sp.Expr, coords: set) -> bool:
+    return bool(g.args[0].free_symbols & coords)
+
+
+# ---------------------------------------------------------------------- arithmetic on dicts
+
+
+def strip(p: dict) -> dict:
+    return {m: c for m, c in p.items() if c}
+
+
+def add_into(out: dict, p: dict, scale=None) -> None:
+    get = out.get
+    if scale is None:
+        for m, c in p.items():
+            out[m] = get(m, 0) + c
+    else:
+        for m, c in p.items():
+            out[m] = get(m, 0) + c * scale
+
+
+def add(*ps: dict) -> dict:
+    out: dict = {}
+    for p in ps:
+        add_into(out, p)
+    return strip(out)
+
+
+def sub(a: dict, b: dict) -> dict:
+    out = dict(a)
+    get = out.get
+    for m, c in b.items():
+        out[m] = get(m, 0) - c
+    return strip(out)
+
+
+def scale(p: dict, s) -> dict:
+    s = _coef(s)
+    return {m: c * s for m, c in p.items()} if s else {}
+
+
+def mul(a: dict, b: dict) -> dict:
+    if not a or not b:
+        return {}
+    if len(a) < len(b):
+        a, b = b, a
+    if len(b) == 1:
+        (mb, cb), = b.items()
+        return {m + mb: c * cb for m, c in a.items()}
+    out: dict = {}
+    get = out.get
+    bi = list(b.items())
+    for ma, ca in a.items():
+        for mb, cb in bi:
+            m = ma + mb
+            out[m] = get(m, 0) + ca * cb
+    return strip(out)
+
+
+def power(p: dict, e: int) -> dict:
+    if e >= 1 << (W - 1):
+        raise ValueError("exponent too large")
+    out = {0: _MPQ(1)}
+    while e:
+        if e & 1:
+            out = mul(out, p)
+        e >>= 1
+        if e:
+            p = mul(p, p)
+    return out
+
+
+def dot(a: Sequence[dict], b: Sequence[dict]) -> dict:
+    out: dict = {}
+    for x, y in zip(a, b):
+        add_into(out, mul(x, y))
+    return strip(out)
