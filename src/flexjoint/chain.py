@@ -361,9 +361,12 @@ class _Parser:
 
     def body(self, t: dict, key: str, R_frame: Mat3, t_frame: LinVec, keys=_BODY_KEYS,
              need_inertia=True) -> Body:
+        """A link (need_inertia) or an attached body (a point mass unless it has an inertia;
+        its mass may be 0, an absent payload)."""
         rd = self.rd
         rd.table(t, key, keys)
-        mass = self.positive(rd.require(t, "mass", f"{key}."), f"{key}.mass", "mass")
+        mass = self.positive(rd.require(t, "mass", f"{key}."), f"{key}.mass", "mass",
+                             allow_zero=not need_inertia)
         com = self.vector3(t.get("com", [0, 0, 0]), f"{key}.com")
         if "inertia" in t or need_inertia:
             inertia = self.inertia(rd.require(t, "inertia", f"{key}."), f"{key}.inertia")
