@@ -306,7 +306,8 @@ class _Parser:
         s, v = self.scalar(value, key)
         if not (v > 0 or (allow_zero and v == 0)) or not math.isfinite(v):
             need = "non-negative" if allow_zero else "positive"
-            self.rd.fail(key, f"{what} = {s} = {v:g} must be {need}")
+            shown = s if _is_number(s) else f"{s} = {v:g}"
+            self.rd.fail(key, f"{what} = {shown} must be {need}")
         return s
 
     def constant(self, value, key: str) -> float:
@@ -637,6 +638,14 @@ def check_inertia(rd, key: str, I: list[list[float]]) -> None:
         rd.fail(key, f"principal moments {', '.join(f'{x:.4g}' for x in lam)} violate the "
                 f"triangle inequality ({lam[0]:.4g} + {lam[1]:.4g} < {lam[2]:.4g}): no rigid body "
                 "has them")
+
+
+def _is_number(s: str) -> bool:
+    try:
+        float(s)
+    except ValueError:
+        return False
+    return True
 
 
 def _drop0(v: LinVec) -> LinVec:
