@@ -114,7 +114,7 @@ def test_a_batch_equals_its_single_runs_and_engines_and_threads_agree():
     for b in (0, 7, 10):
         one = fj.simulate(ROBOT, x0=x0[b], KP=KP[b], t_end=0.5, every=10)
         np.testing.assert_allclose(one.q1[0], batch.q1[b], rtol=0, atol=1e-12)
-    full = fj.simulate(ROBOT, x0=x0[:2], KP=KP[:2], t_end=0.5)
+    full = fj.simulate(ROBOT, x0=x0[:2], KP=KP[:2], t_end=0.5, engine="lanes")
     np.testing.assert_array_equal(full.x()[:, ::10], batch.x()[:2])
 
 

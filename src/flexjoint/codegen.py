@@ -130,26 +130,41 @@ def _ldl_solve(S: list[list[ca.SX]], r: list[ca.SX]) -> list[ca.SX]:
     return z
 
 
+def _b3_constant_diagonal(model: ElasticJointModel) -> bool:
+    """(2): B3 constant and diagonal, as Tomei's model has it (checked, not assumed)."""
+    n, B3 = model.n, model.B3
+    coords = set(model.q) | set(model.dq)
+    return all((B3[i, j] == 0) if i != j else not (B3[i, i].free_symbols & coords)
+               for i in range(n) for j in range(n))
+
+
 def forward_dynamics(model: ElasticJointModel, x: ca.SX, u: ca.SX, p: ca.SX) -> ca.SX:
     """x' of (9). B3 is constant diagonal, so q2'' = B3^-1 (rhs2 - B2^T q1'') and
-    (B1 - B2 B3^-1 B2^T) q1'' = rhs1 - B2 B3^-1 rhs2: one n x n LDL^T, B never inverted."""
+    (B1 - B2 B3^-1 B2^T) q1'' = rhs1 - B2 B3^-1 rhs2: one n x n LDL^T, B never inverted.
+    (A model whose B3 is not constant diagonal gets one LDL^T of the whole 2n x 2n B.)"""
     n = model.n
     dq = sp.Matrix(model.dq)
     q = sp.Matrix(model.q)
     h = model.C * dq + model.KE * q + model.e + model.F * dq  # (9) without B q'' and m
-    upper = [(i, j) for i in range(n) for j in range(i, n)]
-    exprs = [model.B1[i, j] for i, j in upper] + list(model.B2) + \
-        [model.B3[i, i] for i in range(n)] + list(h)
-    vals = to_sx(exprs, _state_map(model, x, p))
+    schur = _b3_constant_diagonal(model)
+    size = n if schur else 2 * n
+    upper = [(i, j) for i in range(size) for j in range(i, size)]
+    exprs = [model.B[i, j] for i, j in upper]
+    if schur:
+        exprs += list(model.B2) + [model.B3[i, i] for i in range(n)]
+    vals = to_sx(exprs + list(h), _state_map(model, x, p))
     k = len(upper)
-    B1 = [[ca.SX(0.0)] * n for _ in range(n)]
+    Bs = [[ca.SX(0.0)] * size for _ in range(size)]
     for (i, j), v in zip(upper, vals[:k]):
-        B1[i][j] = B1[j][i] = v
-    B2 = [vals[k + i * n: k + (i + 1) * n] for i in range(n)]  # row-major, as list(Matrix)
-    b3inv = [1 / v for v in vals[k + n * n: k + n * n + n]]
-    h = vals[k + n * n + n:]
+        Bs[i][j] = Bs[j][i] = v
+    h = vals[-2 * n:]
     rhs1 = [-h[i] for i in range(n)]
     rhs2 = [u[i] - h[n + i] for i in range(n)]  # m = [0; u]
+    if not schur:
+        return ca.vertcat(x[2 * n:], *_ldl_solve(Bs, rhs1 + rhs2))
+    B1 = Bs
+    B2 = [vals[k + i * n: k + (i + 1) * n] for i in range(n)]  # row-major, as list(Matrix)
+    b3inv = [1 / v for v in vals[k + n * n: k + n * n + n]]
     w = [rhs2[j] * b3inv[j] for j in range(n)]  # B3^-1 rhs2
     S = [[B1[i][j] - sum((B2[i][k] * B2[j][k] * b3inv[k] for k in range(n)), ca.SX(0.0))
           for j in range(n)] for i in range(n)]
@@ -210,30 +225,48 @@ def lyapunov(model: ElasticJointModel, x, p, KP, q10) -> ca.SX:
 
 
 def build_functions(model: ElasticJointModel) -> dict[str, ca.Function]:
-    """The six SX Functions of the table above, keyed by kind, named `<robot>_<kind>`."""
+    """The six Functions of the table above, keyed by kind, named `<robot>_<kind>`.
+
+    dyn, pd, energy, lyapunov are SX; closed_loop and rk4 are MX that call dyn and pd (and
+    closed_loop four times), so that their C calls the same code instead of repeating it.
+    `expanded(fn["closed_loop"])` is the SX form (for AD, the dt check and the lanes kernel).
+    """
     s = _inputs(model)
     name = model.name
     fn: dict[str, ca.Function] = {}
 
-    def make(kind, out):
-        ins = [s.get(k) for k in IN_NAMES[kind]]
+    def make(kind, ins, out):
         fn[kind] = ca.Function(f"{name}_{kind}", ins, [out], list(IN_NAMES[kind]),
                                list(OUT_NAMES[kind]))
 
-    make("dyn", forward_dynamics(model, s.x, s.u, s.p))
-    make("pd", pd_law(model, s.x, s.p_hat, s.KP, s.KD, s.q10))
-    u = fn["pd"](s.x, s.p_hat, s.KP, s.KD, s.q10)
-    make("closed_loop", ca.cse(fn["dyn"](s.x, u, s.p)))
+    def sx(kind):
+        return [s.get(k) for k in IN_NAMES[kind]]
+
+    make("dyn", sx("dyn"), forward_dynamics(model, s.x, s.u, s.p))
+    make("pd", sx("pd"), pd_law(model, s.x, s.p_hat, s.KP, s.KD, s.q10))
+    make("energy", sx("energy"), energy(model, s.x, s.p))
+    make("lyapunov", sx("lyapunov"), lyapunov(model, s.x, s.p, s.KP, s.q10))
+    m = {k: ca.MX.sym(k, *s.get(k).shape) for k in IN_NAMES["rk4"]}
+    x, consts, dt = m["x"], [m[k] for k in IN_NAMES["closed_loop"][1:]], m["dt"]
+    u = fn["pd"](x, m["p_hat"], m["KP"], m["KD"], m["q10"])
+    make("closed_loop", [x, *consts], fn["dyn"](x, u, m["p"]))
     f = fn["closed_loop"]
-    args = (s.p, s.p_hat, s.KP, s.KD, s.q10)
-    k1 = f(s.x, *args)
-    k2 = f(s.x + s.dt / 2 * k1, *args)
-    k3 = f(s.x + s.dt / 2 * k2, *args)
-    k4 = f(s.x + s.dt * k3, *args)
-    make("rk4", ca.cse(s.x + s.dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)))
-    make("energy", energy(model, s.x, s.p))
-    make("lyapunov", lyapunov(model, s.x, s.p, s.KP, s.q10))
+    k1 = f(x, *consts)
+    k2 = f(x + dt / 2 * k1, *consts)
+    k3 = f(x + dt / 2 * k2, *consts)
+    k4 = f(x + dt * k3, *consts)
+    make("rk4", [x, *consts, dt], x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4))
     return fn
+
+
+def expanded(f: ca.Function) -> ca.Function:
+    """The SX form of a Function (an MX one expanded, common subexpressions merged)."""
+    if f.is_a("SXFunction"):
+        return f
+    g = f.expand()
+    ins = [g.sx_in(i) for i in range(g.n_in())]
+    return ca.Function(f.name(), ins, [ca.cse(o) for o in g.call(ins)], f.name_in(),
+                       f.name_out())
 
 
 _built: dict[int, tuple[weakref.ref, dict]] = {}
@@ -305,8 +338,8 @@ def header_comment(model: ElasticJointModel, functions: dict[str, ca.Function]) 
                         else f"{f.name_in(i)}[{f.size1_in(i)}]" for i in range(f.n_in()))
         lines.append(f"  {f.name()}({sig}) -> {f.name_out(0)}[{f.size1_out(0)}]")
         lines.append(f"      {SUMMARY[kind]}")
-    lines.append(f"  {model.name}_lanes_*: the rk4 step for {lanes.WIDTH} trajectories at once "
-                 "(see the section below)")
+    lines.append(f"  {model.name}_lanes_*: closed_loop for {lanes.WIDTH} trajectories at once, "
+                 "for the batch driver's RK4 (see the section below)")
     return "/*\n" + "\n".join((" * " + s).rstrip() for s in lines) + "\n */\n"
 
 
@@ -336,8 +369,8 @@ def operation_counts(model: ElasticJointModel, functions: dict[str, ca.Function]
         "sympy_B_C_e_before_cse": count_ops(sym + h),
         "sympy_B_C_e_after_cse": _cse_ops(sym + h),
     }
-    for kind in KINDS:
-        counts[f"{kind}_sx_instructions"] = int(functions[kind].n_instructions())
+    for kind in KINDS:  # SX instructions, of the expanded form for the MX ones
+        counts[f"{kind}_sx_instructions"] = int(expanded(functions[kind]).n_instructions())
     return counts
 
 
@@ -357,7 +390,7 @@ def generate(model: ElasticJointModel, *, inputs_hash: str, properties: dict | N
             path = Path(tmp) / f"{name}_{kind}.casadi"
             functions[kind].save(str(path))
             serialized[path.name] = path.read_bytes()
-    kernel = lanes.emit(functions["rk4"], name, state_input=0)
+    kernel = lanes.emit(expanded(functions["closed_loop"]), name, state_input=0)
     banner = header_comment(model, functions)
     c_text = banner + "\n" + c_src + "\n" + kernel.source
     guard = f"FLEXJOINT_{name.upper()}_H"
@@ -433,8 +466,9 @@ def readme(manifests: list[dict]) -> bytes:
         "One folder per robot file in `derive/robots/`, in that file's own variant. Each holds",
         "",
         "- `<robot>.c`, `<robot>.h`: one CasADi CodeGenerator over the six functions below, then",
-        f"  the same RK4 step for {lanes.WIDTH} trajectories at once (`<robot>_lanes_*`, SIMD",
-        "  across a batch, emitted by `flexjoint.lanes` from CasADi's instruction list);",
+        f"  the closed loop for {lanes.WIDTH} trajectories at once (`<robot>_lanes_*`, SIMD across",
+        "  a batch, emitted by `flexjoint.lanes` from CasADi's instruction list, stepped by the",
+        "  RK4 of the batch driver);",
         "- `<robot>_<kind>.casadi`: the same functions serialized (`casadi.Function.load`);",
         "- `manifest.json`: the hash of the inputs (robot file, variant, generator source), the",
         "  SymPy and CasADi versions, operation counts, the property report, file hashes.",
@@ -454,13 +488,14 @@ def readme(manifests: list[dict]) -> bytes:
         "each manifest's `params`), p_hat the controller's estimates in the same order, KP and",
         "KD n x n column-major, q10 the link set point, dt the step.",
         "",
-        "| robot | n | variant | inputs sha256 | rk4 SX instructions | lanes step instructions |",
+        "| robot | n | variant | inputs sha256 | rk4 SX instructions | lanes closed-loop "
+        "instructions |",
         "|---|---|---|---|---|---|",
     ]
     for m in sorted(manifests, key=lambda m: m["robot"]):
         lines.append(f"| {m['robot']} | {m['n']} | {m['variant']} | `{m['inputs_sha256'][:16]}` "
                      f"| {m['operation_counts']['rk4_sx_instructions']} "
-                     f"| {m['lanes']['step_instructions']} |")
+                     f"| {m['lanes']['rhs_instructions']} |")
     return ("\n".join(lines) + "\n").encode()
 
 

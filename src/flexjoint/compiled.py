@@ -67,23 +67,37 @@ def generated_dir() -> Path | None:
 # --------------------------------------------------------------------------- artifacts
 
 # the library code whose text decides the generated files (plus the robot file itself)
-HASHED_SOURCES = ("robot.py", "expr.py", "model.py", "chain.py", "properties.py", "sxbridge.py",
-                  "codegen.py", "lanes.py", "csrc/fj_lanes_math.h")
+HASHED_SOURCES = ("robot.py", "expr.py", "model.py", "trigpoly.py", "chain.py", "urdf.py",
+                  "properties.py", "sxbridge.py", "codegen.py", "lanes.py",
+                  "csrc/fj_lanes_math.h")
 
 
 def inputs_hash(robot) -> str:
     """sha256 of what generated/<robot>/ is made from: the robot description (its parsed
-    TOML, so comments do not count), the variant, and the source of the stages above."""
+    TOML, so comments do not count, and a URDF file it names), the variant, and the source
+    of the stages that turn it into C."""
     h = hashlib.sha256()
     h.update(f"flexjoint codegen {GENERATOR_VERSION}\n".encode())
     h.update(json.dumps(dict(robot.raw), sort_keys=True, default=str).encode())
     h.update(f"\nvariant={robot.variant}\n".encode())
+    for name, path in _referenced_files(robot):
+        h.update(f"file {name}\0".encode() + hashlib.sha256(path.read_bytes()).digest())
     for rel in HASHED_SOURCES:
         path = PACKAGE / rel
         if path.is_file():
             h.update(rel.encode() + b"\0" + hashlib.sha256(path.read_bytes()).digest())
     return h.hexdigest()
 
+
+def _referenced_files(robot) -> list[tuple[str, Path]]:
+    """Files a robot file names (`urdf = "arm.urdf"`, next to it), as flexjoint.chain finds them."""
+    value = robot.raw.get("urdf")
+    if not isinstance(value, str):
+        return []
+    here = Path(robot.file)
+    folder = here.parent if here.is_file() else PACKAGE / "robots" / here.parent
+    path = folder / value
+    return [(value, path)] if path.is_file() else []
 
 
 def write_files(files: dict[str, bytes], folder: Path) -> None:
@@ -197,8 +211,9 @@ class Job(ctypes.Structure):
     """Mirror of fj_job in csrc/fj_batch.c (checked against fj_job_size on load)."""
 
     _fields_ = [
-        ("setup", ctypes.c_void_p), ("step", ctypes.c_void_p),
+        ("setup", ctypes.c_void_p), ("rhs", ctypes.c_void_p),
         ("width", ctypes.c_longlong), ("n_inv", ctypes.c_longlong),
+        ("n_c_lanes", ctypes.c_longlong),
         ("rk4", ctypes.c_void_p),
         ("sz_arg", ctypes.c_longlong), ("sz_res", ctypes.c_longlong),
         ("sz_iw", ctypes.c_longlong), ("sz_w", ctypes.c_longlong),
@@ -213,7 +228,8 @@ class Job(ctypes.Structure):
 
 @dataclass
 class Library:
-    """A loaded robot library: the lanes kernel, CasADi's rk4, and the driver's fj_run."""
+    """A loaded robot library: the lanes kernel, CasADi's rk4, and the driver's fj_run.
+    nc is the lanes kernel's constants (closed_loop's, without dt)."""
 
     name: str
     path: Path
@@ -223,7 +239,7 @@ class Library:
     nc: int
     n_inv: int
     setup: int
-    step: int
+    rhs: int
     rk4: int
     work: tuple[int, int, int, int]
 
@@ -247,7 +263,7 @@ def load(path: Path, name: str) -> Library:
     getattr(dll, f"{name}_rk4_work")(*(ctypes.byref(s) for s in sz))
     addr = lambda sym: ctypes.cast(getattr(dll, sym), ctypes.c_void_p).value  # noqa: E731
     return Library(name, path, dll, dims[0], dims[1], dims[2], dims[3],
-                   addr(f"{name}_lanes_setup"), addr(f"{name}_lanes_step"), addr(f"{name}_rk4"),
+                   addr(f"{name}_lanes_setup"), addr(f"{name}_lanes_rhs"), addr(f"{name}_rk4"),
                    tuple(int(s.value) for s in sz))
 
 

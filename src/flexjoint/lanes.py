@@ -1,17 +1,18 @@
-"""One CasADi SX Function as C that steps WIDTH trajectories at once (SIMD across a batch).
+"""One CasADi SX Function as C that evaluates WIDTH trajectories at once (SIMD across a batch).
 
-CasADi's generated `<robot>_rk4` is scalar code: one trajectory per call. Here the same
-instruction list (`Function.instruction_*`) is written out once more, as the body of a loop
-over lanes with every array indexed `[entry * WIDTH + lane]`, which a C compiler turns into
-vector instructions (sin and cos come from `csrc/fj_lanes_math.h`, branch-free, so the loop
-stays vectorizable). Everything that depends on the per-trajectory constants only (the
-parameters, gains, set point, dt: e.g. the rotor set point (22) and e1^(q10)) is hoisted into
-a `setup` function that runs once per block of trajectories, not once per step.
+CasADi's generated `<robot>_closed_loop` is scalar code: one trajectory per call. Here the
+same instruction list (`Function.instruction_*`) is written out once more, as the body of a
+loop over lanes with every array indexed `[entry * WIDTH + lane]`, which a C compiler turns
+into vector instructions (sin and cos come from `csrc/fj_lanes_math.h`, branch-free, so the
+loop stays vectorizable). Everything that depends on the per-trajectory constants only (the
+parameters, gains, set point: e.g. the rotor set point (22) and e1^(q10)) is hoisted into a
+`setup` function that runs once per block of trajectories, not once per evaluation. The
+batch driver (csrc/fj_batch.c) takes the RK4 steps with it.
 
 The emitted C functions, for a Function f(x, c1, c2, ...) -> (y) with x the state:
 
     void <name>_lanes_setup(const double *c, double *inv);   c: [n_c][WIDTH], inv: [n_inv][WIDTH]
-    void <name>_lanes_step(const double *x, double *y, const double *inv);  [n_x][WIDTH]
+    void <name>_lanes_rhs(const double *x, double *y, const double *inv);   [n_x][WIDTH]
     int  <name>_lanes_dims(int *dims);   dims = {WIDTH, n_x, n_c, n_inv, n_y}; returns 0
 
 c is the concatenation of the non-state inputs in the Function's order, each entry a row.
@@ -175,7 +176,7 @@ def emit(f: ca.Function, name: str, state_input: int = 0) -> Kernel:
            MATH_HEADER.read_text().strip(), "", _CLONES, "", doc.rstrip(),
            f"void {name}_lanes_setup(const double *c, double *inv) {{",
            f"  for (int l = 0; l < {W}; ++l) {{", *setup, "  }", "}", "",
-           f"FJ_LANES_CLONES void {name}_lanes_step(const double *restrict x, double *restrict y,"
+           f"FJ_LANES_CLONES void {name}_lanes_rhs(const double *restrict x, double *restrict y,"
            " const double *restrict inv) {",
            f"  for (int l = 0; l < {W}; ++l) {{", *step, "  }", "}", "",
            f"int {name}_lanes_dims(int *dims) {{",
@@ -186,13 +187,13 @@ def emit(f: ca.Function, name: str, state_input: int = 0) -> Kernel:
         f"/* flexjoint lanes kernel of {f.name()}: see {name}.c */",
         f"#define {name.upper()}_LANES_WIDTH {W}",
         f"void {name}_lanes_setup(const double *c, double *inv);",
-        f"void {name}_lanes_step(const double *x, double *y, const double *inv);",
+        f"void {name}_lanes_rhs(const double *x, double *y, const double *inv);",
         f"int {name}_lanes_dims(int *dims);", ""])
     n_trig = sum(1 for op, v, _, _ in prog if varying[v] and op in (ca.OP_SIN, ca.OP_COS))
     info = {"width": W, "state_rows": n_x, "constant_rows": n_c, "invariant_rows": len(exported),
             "setup_instructions": len(setup) - len(exported),
-            "step_instructions": sum(1 for v in range(len(prog)) if varying[v]),
-            "step_sin_cos": n_trig,
+            "rhs_instructions": sum(1 for v in range(len(prog)) if varying[v]),
+            "rhs_sin_cos": n_trig,
             "constant_inputs": [f.name_in(j) for j in consts]}
     return Kernel("\n".join(src), header, info)
 

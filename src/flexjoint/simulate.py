@@ -25,7 +25,7 @@ import numpy as np
 from .errors import UsageError
 from .robot import Robot, load_robot, parse_robot
 
-ENGINES = ("lanes", "casadi")
+ENGINES = ("auto", "lanes", "casadi")
 
 
 # --------------------------------------------------------------------------- what to simulate
@@ -279,18 +279,12 @@ def check_step(functions, x0, c_inputs: dict[str, np.ndarray], dt: float) -> flo
     """Refuse dt when RK4 is unstable for the fastest mode of the closed loop linearized at
     the start of any trajectory; returns the largest stable dt. Trajectories whose
     linearization is not finite are left to the run (which reports them)."""
-    import casadi as ca
-
     from .stability import stable_dt
 
     f = functions["closed_loop"]
-    x = ca.SX.sym("x", f.size1_in(0))
-    ins = [x] + [ca.SX.sym(f.name_in(i), f.sparsity_in(i)) for i in range(1, f.n_in())]
-    jac = ca.Function("linearized", ins, [ca.jacobian(f(*ins), x)])
-    B = x0.shape[0]
-    args = [x0.T] + [_casadi_batch(c_inputs[f.name_in(i)], B) for i in range(1, f.n_in())]
-    J = np.asarray(jac.map(B, "serial")(*args)).reshape(x0.shape[1], B, x0.shape[1])
-    J = J.transpose(1, 0, 2)
+    args = [x0] + [c_inputs[f.name_in(i)] for i in range(1, f.n_in())]
+    nx = x0.shape[1]
+    J = evaluate_rows(_linearization(f), args).reshape(-1, nx, nx).transpose(0, 2, 1)
     ok = np.all(np.isfinite(J), axis=(1, 2))
     if not ok.any():
         return np.inf
@@ -309,12 +303,60 @@ def check_step(functions, x0, c_inputs: dict[str, np.ndarray], dt: float) -> flo
     return dt_max
 
 
-def _casadi_batch(a: np.ndarray, B: int) -> np.ndarray:
-    """(B or 1, r) -> (r, B); (B or 1, r, c) -> (r, c B) as casadi's map stacks inputs."""
-    a = np.broadcast_to(a, (B, *a.shape[1:]))
-    if a.ndim == 2:
-        return np.ascontiguousarray(a.T)
-    return np.ascontiguousarray(a.transpose(1, 0, 2).reshape(a.shape[1], B * a.shape[2]))
+_jacobians: dict[int, tuple] = {}
+
+
+def _linearization(f):
+    """d closed_loop / dx as an SX Function of the same inputs (one per Function object)."""
+    import casadi as ca
+
+    hit = _jacobians.get(id(f))
+    if hit is None or hit[0] is not f:
+        g = f if f.is_a("SXFunction") else f.expand()
+        x = ca.SX.sym("x", g.size1_in(0))
+        ins = [x] + [ca.SX.sym(g.name_in(i), g.sparsity_in(i)) for i in range(1, g.n_in())]
+        hit = (f, ca.Function("linearized", ins, [ca.jacobian(g(*ins), x)]))
+        _jacobians[id(f)] = hit
+    return hit[1]
+
+
+_CHUNK = 1024
+_maps: dict[tuple, tuple] = {}
+
+
+def evaluate_rows(f, args: list[np.ndarray]) -> np.ndarray:
+    """f at every row b of its inputs args[i] (B or 1, ...) -> (B, nnz of the output), in
+    column-major order. A batch whose rows are all equal (one controller for every plant) is
+    evaluated once; others in chunks through one cached f.map."""
+    B = max(a.shape[0] for a in args)
+    flat = [np.broadcast_to(a.reshape(a.shape[0], -1, order="C") if a.ndim == 2 else
+                            a.transpose(0, 2, 1).reshape(a.shape[0], -1), (B, a[0].size))
+            for a in args]
+    rows = np.concatenate(flat, axis=1)
+    same = bool(np.all(rows == rows[:1]))
+    uniq = rows[:1] if same else rows
+    out = np.empty((uniq.shape[0], f.numel_out(0)))
+    sizes = np.cumsum([0] + [a[0].size for a in args])
+    for start in range(0, uniq.shape[0], _CHUNK):
+        part = uniq[start:start + _CHUNK]
+        k = part.shape[0]
+        key = (id(f), min(_CHUNK, k))
+        hit = _maps.get(key)
+        if hit is None or hit[0] is not f:
+            hit = (f, f.map(key[1], "serial"))
+            _maps[key] = hit
+        m = hit[1]
+        if k < key[1]:  # a short last chunk: pad with its first row
+            part = np.vstack([part, np.repeat(part[:1], key[1] - k, axis=0)])
+        ins = []
+        for i in range(f.n_in()):
+            block = part[:, sizes[i]:sizes[i + 1]]
+            r, c = f.size1_in(i), f.size2_in(i)
+            ins.append(block.reshape(-1, c, r).transpose(2, 0, 1).reshape(r, -1) if c > 1
+                       else block.T)
+        res = np.asarray(m(*ins)).reshape(f.size1_out(0), -1, f.size2_out(0))
+        out[start:start + k] = res.transpose(1, 2, 0).reshape(key[1], -1)[:k]
+    return np.broadcast_to(out, (B, out.shape[1])) if same else out
 
 
 # --------------------------------------------------------------------------- simulate
@@ -369,7 +411,7 @@ def _threads(threads: int | None) -> int:
 
 def simulate(robot, *, x0=None, params=None, estimates=None, KP=None, KD=None, q10=None,
              dt=None, t_end=None, every: int = 1, threads: int | None = None,
-             progress: bool | Callable[[float], None] | None = None, engine: str = "lanes",
+             progress: bool | Callable[[float], None] | None = None, engine: str = "auto",
              check_dt: bool = True) -> Simulation:
     """RK4 runs of the closed loop (9) + (33); see the module doc and `Simulation`.
 
@@ -380,7 +422,8 @@ def simulate(robot, *, x0=None, params=None, estimates=None, KP=None, KD=None, q
     q10: (n,) or (B, n); dt, t_end: defaults from the robot's [experiment]. every: keep one
     sample in `every` steps. threads: default all cores. progress: True for a bar on
     stderr, or a callable given the fraction done. engine: "lanes" (SIMD across
-    trajectories) or "casadi" (CasADi's generated rk4, one trajectory per call).
+    trajectories), "casadi" (CasADi's generated rk4, one trajectory per call), or "auto"
+    (lanes for 4 trajectories or more, where its blocks of 8 pay off).
     check_dt: refuse a dt outside RK4's stability region (UsageError).
     """
     if engine not in ENGINES:
@@ -433,18 +476,20 @@ def simulate(robot, *, x0=None, params=None, estimates=None, KP=None, KD=None, q
     cols = [np.asarray(c_inputs[k]).transpose(0, 2, 1).reshape(B, -1)
             if np.ndim(c_inputs[k]) == 3 else np.asarray(c_inputs[k]) for k in order]
     c = np.ascontiguousarray(np.concatenate(cols, axis=1))
-    if c.shape[1] != lib.nc or nx != lib.nx:
+    if c.shape[1] != lib.nc + 1 or nx != lib.nx:  # the kernel's constants, then dt
         raise UsageError(f"{lib.path}: the compiled kernel expects {lib.nc} constants and "
-                         f"{lib.nx} states, not {c.shape[1]} and {nx}")
+                         f"{lib.nx} states, not {c.shape[1] - 1} and {nx}")
     T = N // every + 1
     out = np.full((B, T, nx), np.nan)
     state = np.array(full["x0"], dtype=float, order="C")
     out[:, 0, :] = state
     failed = np.full(B, -1, dtype=np.int64)
-    job = Job(width=lib.width, n_inv=lib.n_inv, nx=nx, nc=lib.nc, batch=B, n_samples=T,
-              every=every, threads=_threads(threads))
+    job = Job(width=lib.width, n_inv=lib.n_inv, n_c_lanes=lib.nc, nx=nx, nc=c.shape[1],
+              batch=B, n_samples=T, every=every, threads=_threads(threads))
+    if engine == "auto":
+        engine = "lanes" if B >= lib.width // 2 else "casadi"
     if engine == "lanes":
-        job.setup, job.step = lib.setup, lib.step
+        job.setup, job.rhs = lib.setup, lib.rhs
     else:
         job.rk4 = lib.rk4
         job.sz_arg, job.sz_res, job.sz_iw, job.sz_w = lib.work
@@ -486,11 +531,9 @@ def simulate(robot, *, x0=None, params=None, estimates=None, KP=None, KD=None, q
 def _control(pd, full, q2, dq2, B) -> np.ndarray:
     """u of (33) at every sample. (33) is affine in the state: u = u0 - KP q2 - KD q2' with
     u0 = KP q20^ + e1^(q10) the law at x = 0, taken from the CasADi Function once per run."""
-    nx = pd.size1_in(0)
-    args = [np.zeros((nx, B)), _casadi_batch(full["estimates"], B),
-            _casadi_batch(full["KP"], B), _casadi_batch(full["KD"], B),
-            _casadi_batch(full["q10"], B)]
-    u0 = np.asarray(pd.map(B, "serial")(*args)).T  # (B, n)
+    zero = np.zeros((1, pd.size1_in(0)))
+    u0 = evaluate_rows(pd, [zero, full["estimates"], full["KP"], full["KD"], full["q10"]])
+    u0 = np.broadcast_to(u0, (B, u0.shape[1]))
     return (u0[:, None, :] - np.einsum("bij,btj->bti", full["KP"], q2)
             - np.einsum("bij,btj->bti", full["KD"], dq2))
 

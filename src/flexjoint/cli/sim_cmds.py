@@ -37,8 +37,9 @@ def register(sub) -> None:
                    "of this standard deviation (rad)")
     b.add_argument("--seed", type=int, default=0, help="seed of the random starts")
     b.add_argument("--threads", type=int, help="threads (default: all cores)")
-    b.add_argument("--engine", choices=("lanes", "casadi"), default="lanes",
-                   help="lanes: SIMD across trajectories (default); casadi: CasADi's rk4")
+    b.add_argument("--engine", choices=("auto", "lanes", "casadi"), default="auto",
+                   help="lanes: SIMD across trajectories; casadi: CasADi's rk4, one at a time; "
+                   "auto (default): lanes from 4 trajectories on")
     b.add_argument("--progress", action="store_true", default=None,
                    help="show a bar on stderr (default: for long runs on a terminal)")
     b.add_argument("--no-progress", dest="progress", action="store_false", help="never")
