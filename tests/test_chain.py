@@ -355,3 +355,33 @@ def test_urdf_joint_without_a_toml_entry_is_named(tmp_path):
     with pytest.raises(RobotFileError) as err:
         load_robot(tmp_path / "u.toml")
     assert err.value.key == "joints" and "'j1'" in str(err.value)
+
+
+# --------------------------------------------------------------------------- KanesMethod
+
+
+@pytest.mark.parametrize("n,style", [(2, "generic"), (3, "aligned"), (3, "planar")])
+def test_full_equations_match_sympy_kanes_method(n, style):
+    """Links and rotors as rigid bodies in sympy.physics.mechanics (benchmarks/bench_chain.py),
+    an independent derivation: its mass matrix and forcing equal B and -(C q' + K_E q + e)."""
+    import pathlib
+    import sys
+
+    from sympy.physics.mechanics import msubs
+
+    sys.path.insert(0, str(pathlib.Path(__file__).parents[1] / "benchmarks"))
+    from bench_chain import kane_equations
+
+    data, m = random_case(n, style)
+    km = kane_equations(parse_robot(data, "kane.toml"))
+    rng = np.random.default_rng(n)
+    for _ in range(2):
+        qv, uv = rng.uniform(-2, 2, 2 * n), rng.uniform(-1, 1, 2 * n)
+        at = {**dict(zip(km.q, qv)), **dict(zip(km.u, uv))}
+        ours = {**dict(zip(m.q, qv)), **dict(zip(m.dq, uv))}
+        B = np.array(m.B.xreplace(ours), float)
+        f = np.array((-(m.C * sp.Matrix(m.dq) + m.KE * sp.Matrix(m.q) + m.e)).xreplace(ours),
+                     float).ravel()
+        assert np.abs(np.array(msubs(km.mass_matrix, at), float) - B).max() < 1e-12 * np.abs(B).max()
+        fk = np.array(msubs(km.forcing, at), float).ravel()
+        assert np.abs(fk - f).max() < 1e-10 * max(1.0, np.abs(f).max())
