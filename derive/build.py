@@ -30,12 +30,13 @@ def main(argv=None) -> int:
     import sympy
 
     from flexjoint import codegen
+    from flexjoint.compiled import read_manifest
 
     t0 = time.perf_counter()
     robots = codegen.shipped_robots(args.robots)
     if args.check:
         problems = codegen.check_generated(args.out, robots, full=args.full)
-        for m in (codegen._manifest(args.out / r.name) for r in robots):
+        for m in (read_manifest(args.out / r.name) for r in robots):
             if m and (m.get("sympy"), m.get("casadi")) != (sympy.__version__, casadi.__version__):
                 print(f"note: {m['robot']} was generated with SymPy {m.get('sympy')}, CasADi "
                       f"{m.get('casadi')}; this is SymPy {sympy.__version__}, CasADi "

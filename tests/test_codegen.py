@@ -16,7 +16,7 @@ import pytest
 import sympy as sp
 
 import flexjoint as fj
-from flexjoint import codegen, compiled, sxbridge
+from flexjoint import compiled, functions, sxbridge
 
 REPO = Path(__file__).resolve().parents[1]
 BUILD = REPO / "derive" / "build.py"
@@ -107,7 +107,7 @@ def setup(request):
     return robot, m, SympyReference(m), compiled.artifacts(robot)
 
 
-@pytest.mark.parametrize("kind", codegen.KINDS)
+@pytest.mark.parametrize("kind", functions.KINDS)
 def test_compiled_functions_equal_sympy_lambdified(setup, kind):
     """The generated C (casadi.external on the compiled library) = SymPy + numpy, 1e-12."""
     robot, m, ref, folder = setup
@@ -115,10 +115,10 @@ def test_compiled_functions_equal_sympy_lambdified(setup, kind):
     rng = np.random.default_rng(1991)
     for _ in range(20):
         inp = _random_inputs(m, rng)
-        args = [inp[name] for name in codegen.IN_NAMES[kind]]
+        args = [inp[name] for name in functions.IN_NAMES[kind]]
         got = np.asarray(f(*args)).ravel()
         want = getattr(ref, kind)(*[a[0] if name == "dt" else a
-                                    for name, a in zip(codegen.IN_NAMES[kind], args)])
+                                    for name, a in zip(functions.IN_NAMES[kind], args)])
         _close(got, want)
 
 
@@ -141,16 +141,16 @@ def test_casadi_functions_api_and_serialized_files(setup, tmp_path):
     robot, m, ref, folder = setup
     loaded = fj.casadi_functions(robot.name)
     built = fj.casadi_functions(m)
-    assert sorted(loaded) == sorted(codegen.KINDS)
-    for kind in codegen.KINDS:
+    assert sorted(loaded) == sorted(functions.KINDS)
+    for kind in functions.KINDS:
         assert loaded[kind].name() == f"{robot.name}_{kind}"
         assert [loaded[kind].name_in(i) for i in range(loaded[kind].n_in())] == \
-            list(codegen.IN_NAMES[kind])
+            list(functions.IN_NAMES[kind])
     inp = _random_inputs(m, np.random.default_rng(3))
-    for kind in codegen.KINDS:
-        args = [inp[k] for k in codegen.IN_NAMES[kind]]
+    for kind in functions.KINDS:
+        args = [inp[k] for k in functions.IN_NAMES[kind]]
         _close(loaded[kind](*args), built[kind](*args), rtol=1e-14)
-    paths = codegen.save_functions(built, tmp_path)
+    paths = functions.save_functions(built, tmp_path)
     again = ca.Function.load(str(next(p for p in paths if p.name.endswith("_dyn.casadi"))))
     _close(again(inp["x"], inp["u"], inp["p"]), built["dyn"](inp["x"], inp["u"], inp["p"]),
            rtol=0)
@@ -159,7 +159,7 @@ def test_casadi_functions_api_and_serialized_files(setup, tmp_path):
 def test_no_symbolic_inverse_in_the_dynamics(tomei):
     """q'' comes from an LDL^T of the n x n link block: the SX graph stays small (a symbolic
     inverse of the 6 x 6 B would be thousands of operations)."""
-    fn = codegen.build_functions(tomei)
+    fn = functions.build_functions(tomei)
     assert fn["dyn"].n_instructions() < 400
 
 
@@ -241,8 +241,8 @@ def test_a_coupled_rotor_block_falls_back_to_one_ldl(two_link, write_robot):
     B = sp.Matrix(m.B)
     B[2, 3] = B[3, 2] = sp.Rational(3, 10)  # a constant rotor-rotor coupling
     coupled = dataclasses.replace(m, B=sp.ImmutableMatrix(B))
-    assert not codegen._b3_constant_diagonal(coupled) and codegen._b3_constant_diagonal(m)
-    f = codegen.build_functions(coupled)["dyn"]
+    assert not functions._b3_constant_diagonal(coupled) and functions._b3_constant_diagonal(m)
+    f = functions.build_functions(coupled)["dyn"]
     ref = SympyReference(coupled)
     rng = np.random.default_rng(11)
     for _ in range(10):

@@ -249,3 +249,9 @@ def test_cli_simulate_json_and_files(capsys, tmp_path):
     assert main(["simulate", ROBOT, "--dt", "0.01"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "largest stable dt" in err
+
+
+def test_progress_reports_fractions_up_to_one():
+    seen = []
+    fj.simulate(ROBOT, t_end=0.5, progress=seen.append)
+    assert len(seen) > 1 and seen == sorted(seen) and seen[-1] == 1.0

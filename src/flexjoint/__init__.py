@@ -18,7 +18,7 @@ _LAZY = {
     "ElasticJointModel": "model", "derive": "model",
     "PropertyReport": "properties", "check_properties": "properties",
     "Robot": "robot", "available": "robot", "load_robot": "robot",
-    "casadi_functions": "codegen",
+    "casadi_functions": "functions",
 }
 
 __all__ = [

@@ -68,7 +68,7 @@ def generated_dir() -> Path | None:
 
 # the library code whose text decides the generated files (plus the robot file itself)
 HASHED_SOURCES = ("robot.py", "expr.py", "model.py", "trigpoly.py", "chain.py", "urdf.py",
-                  "properties.py", "sxbridge.py", "codegen.py", "lanes.py",
+                  "properties.py", "sxbridge.py", "functions.py", "codegen.py", "lanes.py",
                   "csrc/fj_lanes_math.h")
 
 

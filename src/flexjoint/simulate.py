@@ -367,7 +367,7 @@ def _source(robot):
     from .compiled import artifacts, load_functions
 
     if _is_model(robot) and robot.robot is None:
-        from .codegen import functions_of
+        from .functions import functions_of
 
         return _model_artifacts(robot), robot.name, functions_of(robot), None
     r = as_robot(robot)
