@@ -918,7 +918,7 @@ def random_chain(n: int, seed: int = 0, style: str = "generic") -> dict:
                  for j in range(3)] for i in range(3)]
 
     joints = []
-    for i in range(n):
+    for _ in range(n):
         if style == "generic":
             origin = {"xyz": [u(-0.4, 0.4) for _ in range(3)],
                       "rpy": [u(-3, 3) for _ in range(3)]}

@@ -1,8 +1,11 @@
 """The symbolic model (7)/(9): energies (1)-(5) -> B, C (Christoffel, (13)), K_E, e, f.
 
-`derive(robot)` is a pure function returning a frozen `ElasticJointModel`. B is taken as
-the Hessian of T in q' (a Jacobian, never an inverse), C from the Christoffel symbols of B,
-K_E as the Hessian of U2, e as the gradient of U1.
+`derive(robot)` is a pure function returning a frozen `ElasticJointModel`. For a lumped
+robot B is the Hessian of T in q' (a Jacobian, never an inverse); for a chain it is
+assembled from link velocities and rotor spins (`flexjoint.chain`). C comes from the
+Christoffel symbols of B, e as the gradient of U1, both computed exactly on polynomials in
+sin/cos of the angles (`flexjoint.trigpoly`), with SymPy as the fallback for other
+expressions; K_E is the Hessian of U2.
 """
 
 from __future__ import annotations
