@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import functools
 
-import numpy as np
 import sympy as sp
 
 from flexjoint import derive
@@ -12,7 +11,7 @@ from flexjoint.chain import random_chain
 from flexjoint.robot import parse_robot
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def random_case(n: int, style: str, seed: int = 1):
     """(description dict, derived model) of a random chain."""
     data = random_chain(n, seed, style)

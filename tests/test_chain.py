@@ -11,8 +11,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 import sympy as sp
-
 from chain_models import numeric, random_case
+
 from flexjoint import RobotFileError, check_properties, derive, load_robot
 from flexjoint.chain import random_chain
 from flexjoint.robot import parse_robot

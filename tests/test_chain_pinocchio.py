@@ -12,7 +12,6 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 import pytest
-
 from chain_models import numeric, random_case
 
 CASES = [(n, "aligned") for n in range(1, 7)] + [(n, "generic") for n in range(1, 5)] + \
