@@ -61,13 +61,17 @@ class Row:
 
 
 def run_flexjoint(x0, engine, threads, repeats):
+    """Median C-loop time, the final state, and the median CPU time / wall time of a run
+    (how many cores it really had: the machine is shared)."""
     fj.simulate(ROBOT, x0=x0[:8], t_end=0.01, engine=engine)  # compile/load outside the clock
-    times, sim = [], None
+    times, used, sim = [], [], None
     for _ in range(repeats):
+        c0, w0 = time.process_time(), time.perf_counter()
         sim = fj.simulate(ROBOT, x0=x0, dt=DT, t_end=T_END, every=N, engine=engine,
                           threads=threads)
+        used.append((time.process_time() - c0) / (time.perf_counter() - w0))
         times.append(sim.seconds)  # the C loop alone; the call adds the dt check (ms)
-    return statistics.median(times), sim.final_state
+    return statistics.median(times), sim.final_state, statistics.median(used)
 
 
 # --------------------------------------------------------------------------- (a) scipy
@@ -255,15 +259,20 @@ def main(argv=None) -> int:
     print(f"job: {ROBOT}, PD law (21), {T_END} s at dt = {DT} s, {B} starts = {STEPS:.3g} "
           "RK4 steps", flush=True)
     rows = []
-    t1, ref = run_flexjoint(x0, "lanes", 1, rep)
-    tn, fin = run_flexjoint(x0, "lanes", cores, rep)
+    load0 = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    t1, ref, u1 = run_flexjoint(x0, "lanes", 1, rep)
+    tn, fin, un = run_flexjoint(x0, "lanes", cores, rep)
     rows += [Row("flexjoint, SIMD lanes kernel", "C time and batch loop, 1 core", B, t1, ref),
-             Row("flexjoint, SIMD lanes kernel", f"C loops, {cores} cores (pthreads)", B, tn, fin)]
-    s1, f1 = run_flexjoint(x0, "casadi", 1, rep)
-    sn, fn_ = run_flexjoint(x0, "casadi", cores, rep)
+             Row("flexjoint, SIMD lanes kernel", f"C loops, {cores} threads (pthreads)", B, tn,
+                 fin, note=f"(cores really used: {un:.2f})")]
+    big = np.tile(x0, (16, 1))  # the same starts 16 times: a run long enough to scale
+    b1, _, _ = run_flexjoint(big, "lanes", 1, max(3, rep // 2))
+    bn, _, ubn = run_flexjoint(big, "lanes", cores, max(3, rep // 2))
+    s1, f1, _ = run_flexjoint(x0, "casadi", 1, rep)
+    sn, fn_, usn = run_flexjoint(x0, "casadi", cores, rep)
     rows += [Row("flexjoint, CasADi-generated rk4 (scalar)", "same C loops, 1 core", B, s1, f1),
-             Row("flexjoint, CasADi-generated rk4 (scalar)", f"same C loops, {cores} cores", B,
-                 sn, fn_)]
+             Row("flexjoint, CasADi-generated rk4 (scalar)", f"same C loops, {cores} threads", B,
+                 sn, fn_, note=f"(cores really used: {usn:.2f})")]
     for r in rows:
         print(f"  {r.method}, {r.how}: {STEPS / r.seconds:.3g} RK4 steps/s", flush=True)
 
@@ -315,8 +324,13 @@ def main(argv=None) -> int:
         text,
         "",
         f"One core: {STEPS / t1:.3g} RK4 steps/s (lanes), {STEPS / s1:.3g} (CasADi's scalar "
-        f"rk4 in the same loop); all {cores} cores: {STEPS / tn:.3g} and {STEPS / sn:.3g}: "
-        f"{t1 / tn:.2f}x and {s1 / sn:.2f}x the one-core rate.",
+        f"rk4 in the same loop); {cores} threads: {STEPS / tn:.3g} and {STEPS / sn:.3g}: "
+        f"{t1 / tn:.2f}x and {s1 / sn:.2f}x the one-core rate, with {un:.2f} and {usn:.2f} "
+        f"cores really used (process CPU time / wall time; load average "
+        f"{load0:.2f} at the start: other jobs may share the machine). A 16 times larger "
+        f"batch (4096 starts, {16 * STEPS:.3g} steps) with the lanes kernel: "
+        f"{16 * STEPS / b1:.3g} steps/s on 1 core, {16 * STEPS / bn:.3g} on {cores} threads "
+        f"({b1 / bn:.2f}x, {ubn:.2f} cores really used).",
         "",
     ])
     print(text)

@@ -255,3 +255,19 @@ def test_progress_reports_fractions_up_to_one():
     seen = []
     fj.simulate(ROBOT, t_end=0.5, progress=seen.append)
     assert len(seen) > 1 and seen == sorted(seen) and seen[-1] == 1.0
+
+
+def test_a_model_without_robot_file(tomei):
+    """An ElasticJointModel alone (no robot file): generated from the model, same runs."""
+    import dataclasses
+
+    bare = dataclasses.replace(tomei, robot=None)
+    e = tomei.robot.experiment
+    kw = dict(x0=[*e.q1_start, *e.q2_start, *e.dq1_start, *e.dq2_start], KP=e.KP, KD=e.KD,
+              q10=e.q10, dt=e.dt, t_end=0.3)
+    with pytest.raises(fj.UsageError, match="no \\[experiment\\] table"):
+        fj.simulate(bare)
+    a = fj.simulate(bare, **kw)
+    b = fj.simulate(ROBOT, **kw)
+    np.testing.assert_allclose(a.final_state, b.final_state, rtol=0, atol=1e-13)
+    np.testing.assert_array_equal(fj.parameter_vector(bare), fj.parameter_vector(ROBOT))

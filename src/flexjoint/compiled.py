@@ -101,12 +101,13 @@ def _referenced_files(robot) -> list[tuple[str, Path]]:
 
 
 def write_files(files: dict[str, bytes], folder: Path) -> None:
-    """Write every file (atomically, each through a temporary name); drop stale ones."""
+    """Write every file (atomically, each through a temporary name), manifest.json last so
+    that a reader who finds a matching manifest finds the files too; drop stale files."""
     folder.mkdir(parents=True, exist_ok=True)
     for old in folder.iterdir():
         if old.is_file() and old.name not in files:
             old.unlink()
-    for rel, data in sorted(files.items()):
+    for rel, data in sorted(files.items(), key=lambda kv: (kv[0] == "manifest.json", kv[0])):
         tmp = folder / f".{rel}.tmp{os.getpid()}"
         tmp.write_bytes(data)
         os.replace(tmp, folder / rel)

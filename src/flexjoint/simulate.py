@@ -480,7 +480,13 @@ def simulate(robot, *, x0=None, params=None, estimates=None, KP=None, KD=None, q
         raise UsageError(f"{lib.path}: the compiled kernel expects {lib.nc} constants and "
                          f"{lib.nx} states, not {c.shape[1] - 1} and {nx}")
     T = N // every + 1
-    out = np.full((B, T, nx), np.nan)
+    try:
+        out = np.full((B, T, nx), np.nan)
+    except MemoryError:
+        gb = B * T * nx * 8 / 2**30
+        raise UsageError(f"the samples of {B} runs at {T} times need {gb:.1f} GiB: keep fewer "
+                         f"(every = {max(1, N // 10)} keeps 11 per run, every = {N} only the "
+                         "start and the end)") from None
     state = np.array(full["x0"], dtype=float, order="C")
     out[:, 0, :] = state
     failed = np.full(B, -1, dtype=np.int64)

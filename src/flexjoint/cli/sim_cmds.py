@@ -22,7 +22,9 @@ def register(sub) -> None:
     g = p.add_argument_group("the run (defaults: the robot file's [experiment])")
     g.add_argument("--dt", type=float, help="RK4 step (s)")
     g.add_argument("--t-end", type=float, help="horizon (s)")
-    g.add_argument("--every", type=int, default=1, help="keep one sample in EVERY steps")
+    g.add_argument("--every", type=int,
+                   help="keep one sample in EVERY steps (default: 1 with --out, else only "
+                   "the start and the end)")
     g.add_argument("--kp", help="K_P: a number (times I) or a comma list (the diagonal)")
     g.add_argument("--kd", help="K_D: a number (times I) or a comma list (the diagonal)")
     g.add_argument("--q10", help="link set point: a comma list, e.g. pi/4,pi/4,pi/4")
@@ -100,14 +102,16 @@ def cmd_simulate(args) -> int:
         estimates = parameter_vector(robot)
     dt = args.dt if args.dt is not None else exp.dt
     t_end = args.t_end if args.t_end is not None else exp.t_end
-    steps = args.batch * max(1, round(t_end / dt)) if dt > 0 else 0
+    n_steps = max(1, round(t_end / dt)) if dt > 0 else 1
+    steps = args.batch * n_steps
+    every = args.every if args.every is not None else (1 if args.out is not None else n_steps)
     # a bar for long batches, on a terminal (or always with --progress)
     progress = args.progress if args.progress is not None else \
         steps >= 2e7 and sys.stderr.isatty()
     sim = simulate(robot, x0=x0, params=params, estimates=estimates,
                    KP=_vector(args.kp, n, "kp"), KD=_vector(args.kd, n, "kd"),
                    q10=_vector(args.q10, n, "q10"), dt=args.dt, t_end=args.t_end,
-                   every=args.every, threads=args.threads, progress=progress or None,
+                   every=every, threads=args.threads, progress=progress or None,
                    engine=args.engine)
     if args.out is not None:
         write_samples(sim, args.out, robot)
