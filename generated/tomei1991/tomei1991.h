@@ -23,7 +23,7 @@
  *       T + U1 + U2, (1), (3), (4)
  *   tomei1991_lyapunov(x[12], p[16], KP[3x3], q10[3]) -> V[1]
  *       V = 1/2 q'^T B q' + P1(q) - P1(q0), (27)
- *   tomei1991_lanes_*: the rk4 step for 8 trajectories at once (see the section below)
+ *   tomei1991_lanes_*: closed_loop for 8 trajectories at once, for the batch driver's RK4 (see the section below)
  */
 
 #ifndef FLEXJOINT_TOMEI1991_H
@@ -98,10 +98,10 @@ const casadi_int* tomei1991_closed_loop_sparsity_in(casadi_int i);
 const casadi_int* tomei1991_closed_loop_sparsity_out(casadi_int i);
 int tomei1991_closed_loop_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int tomei1991_closed_loop_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define tomei1991_closed_loop_SZ_ARG 6
-#define tomei1991_closed_loop_SZ_RES 1
+#define tomei1991_closed_loop_SZ_ARG 11
+#define tomei1991_closed_loop_SZ_RES 2
 #define tomei1991_closed_loop_SZ_IW 0
-#define tomei1991_closed_loop_SZ_W 0
+#define tomei1991_closed_loop_SZ_W 38
 int tomei1991_rk4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int tomei1991_rk4_checkout(void);
 void tomei1991_rk4_release(int mem);
@@ -116,10 +116,10 @@ const casadi_int* tomei1991_rk4_sparsity_in(casadi_int i);
 const casadi_int* tomei1991_rk4_sparsity_out(casadi_int i);
 int tomei1991_rk4_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int tomei1991_rk4_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define tomei1991_rk4_SZ_ARG 7
-#define tomei1991_rk4_SZ_RES 1
+#define tomei1991_rk4_SZ_ARG 18
+#define tomei1991_rk4_SZ_RES 3
 #define tomei1991_rk4_SZ_IW 0
-#define tomei1991_rk4_SZ_W 0
+#define tomei1991_rk4_SZ_W 138
 int tomei1991_energy(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int tomei1991_energy_checkout(void);
 void tomei1991_energy_release(int mem);
@@ -166,10 +166,10 @@ int tomei1991_casadi_real_size(void);
 #ifdef __cplusplus
 extern "C" {
 #endif
-/* flexjoint lanes kernel of tomei1991_rk4: see tomei1991.c */
+/* flexjoint lanes kernel of tomei1991_closed_loop: see tomei1991.c */
 #define TOMEI1991_LANES_WIDTH 8
 void tomei1991_lanes_setup(const double *c, double *inv);
-void tomei1991_lanes_step(const double *x, double *y, const double *inv);
+void tomei1991_lanes_rhs(const double *x, double *y, const double *inv);
 int tomei1991_lanes_dims(int *dims);
 
 #ifdef __cplusplus
