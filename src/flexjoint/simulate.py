@@ -398,6 +398,16 @@ def _model_artifacts(model) -> Path:
     return folder
 
 
+def _check_order(folder: Path, robot: Robot) -> None:
+    """parameter_vector's order is the generated code's p (model.params), or it is a bug."""
+    from .compiled import read_manifest
+
+    names = (read_manifest(folder) or {}).get("params")
+    if names is not None and names != sorted(robot.parameters, key=_natural_key):
+        raise UsageError(f"{folder}: the generated code's parameters {names} are not "
+                         f"{robot.file}'s; rebuild it (flexjoint build)")
+
+
 def _threads(threads: int | None) -> int:
     if threads is None:
         try:
@@ -445,6 +455,8 @@ def simulate(robot, *, x0=None, params=None, estimates=None, KP=None, KD=None, q
         x0 = [*default(None, "q1_start"), *exp.q2_start, *exp.dq1_start, *exp.dq2_start]
     if params is None:
         params = parameter_vector(rob if rob is not None else robot)
+        if rob is not None:
+            _check_order(folder, rob)
     arrays = {
         "x0": _batched(x0, (nx,), "x0"),
         "params": _batched(params, (P,), "params"),
@@ -468,58 +480,14 @@ def simulate(robot, *, x0=None, params=None, estimates=None, KP=None, KD=None, q
     if check_dt:
         check_step(functions, np.ascontiguousarray(full["x0"]), c_inputs, dt)
 
-    from .compiled import Job, library
+    from .compiled import library
 
     lib = library(folder, name)
-    # one row of constants per trajectory, in rk4's input order; matrices column-major
-    order = [f.name_in(i) for i in range(1, f.n_in())]
-    cols = [np.asarray(c_inputs[k]).transpose(0, 2, 1).reshape(B, -1)
-            if np.ndim(c_inputs[k]) == 3 else np.asarray(c_inputs[k]) for k in order]
-    c = np.ascontiguousarray(np.concatenate(cols, axis=1))
-    if c.shape[1] != lib.nc + 1 or nx != lib.nx:  # the kernel's constants, then dt
-        raise UsageError(f"{lib.path}: the compiled kernel expects {lib.nc} constants and "
-                         f"{lib.nx} states, not {c.shape[1] - 1} and {nx}")
-    T = N // every + 1
-    try:
-        out = np.full((B, T, nx), np.nan)
-    except MemoryError:
-        gb = B * T * nx * 8 / 2**30
-        raise UsageError(f"the samples of {B} runs at {T} times need {gb:.1f} GiB: keep fewer "
-                         f"(every = {max(1, N // 10)} keeps 11 per run, every = {N} only the "
-                         "start and the end)") from None
-    state = np.array(full["x0"], dtype=float, order="C")
-    out[:, 0, :] = state
-    failed = np.full(B, -1, dtype=np.int64)
-    job = Job(width=lib.width, n_inv=lib.n_inv, n_c_lanes=lib.nc, nx=nx, nc=c.shape[1],
-              batch=B, n_samples=T, every=every, threads=_threads(threads))
     if engine == "auto":
         engine = "lanes" if B >= lib.width // 2 else "casadi"
-    if engine == "lanes":
-        job.setup, job.rhs = lib.setup, lib.rhs
-    else:
-        job.rk4 = lib.rk4
-        job.sz_arg, job.sz_res, job.sz_iw, job.sz_w = lib.work
-        offsets = np.cumsum([0] + [cc.shape[1] for cc in cols[:-1]])
-        job.n_c_inputs = len(order)
-        for i, o in enumerate(offsets):
-            job.c_offsets[i] = int(o)
-    job.state, job.c, job.out = state.ctypes.data, c.ctypes.data, out.ctypes.data
-    job.failed = failed.ctypes.data
-
-    bar = _progress(progress, B * N)
-    chunk = N if bar is None else max(1, min(N, -(-N // 100)))
-    t0 = time.perf_counter()
-    k = 0
-    while k < N:
-        job.k0, job.k1 = k, min(N, k + chunk)
-        lib.run(job)
-        k = job.k1
-        if bar is not None:
-            bar(k / N, time.perf_counter() - t0)
-    seconds = time.perf_counter() - t0
-    if bar is not None:
-        bar.close()
-
+    T = N // every + 1
+    state, out, failed, seconds = _run(lib, f, engine, full["x0"], c_inputs, N, every, T,
+                                       _threads(threads), _progress(progress, B * N))
     bad = failed >= 0
     final = state.copy()
     final[bad] = np.nan
@@ -532,6 +500,57 @@ def simulate(robot, *, x0=None, params=None, estimates=None, KP=None, KD=None, q
         estimates=np.array(full["estimates"]), KP=np.array(full["KP"]),
         KD=np.array(full["KD"]), q10=np.array(full["q10"]), single=single, seconds=seconds,
         engine=engine)
+
+
+def _run(lib, f, engine, x0, c_inputs, N, every, T, threads, bar):
+    """The C loops (csrc/fj_batch.c): N steps of every trajectory, in chunks for the bar.
+    Returns the final state, the samples (B, T, nx), the failing steps (-1: none), seconds."""
+    from .compiled import Job
+
+    B, nx = x0.shape
+    # one row of constants per trajectory, in rk4's input order; matrices column-major
+    order = [f.name_in(i) for i in range(1, f.n_in())]
+    cols = [np.asarray(c_inputs[k]).transpose(0, 2, 1).reshape(B, -1)
+            if np.ndim(c_inputs[k]) == 3 else np.asarray(c_inputs[k]) for k in order]
+    c = np.ascontiguousarray(np.concatenate(cols, axis=1))
+    if c.shape[1] != lib.nc + 1 or nx != lib.nx:  # the kernel's constants, then dt
+        raise UsageError(f"{lib.path}: the compiled kernel expects {lib.nc} constants and "
+                         f"{lib.nx} states, not {c.shape[1] - 1} and {nx}")
+    try:
+        out = np.full((B, T, nx), np.nan)
+    except MemoryError:
+        gb = B * T * nx * 8 / 2**30
+        raise UsageError(f"the samples of {B} runs at {T} times need {gb:.1f} GiB: keep fewer "
+                         f"(every = {max(1, N // 10)} keeps 11 per run, every = {N} only the "
+                         "start and the end)") from None
+    state = np.array(x0, dtype=float, order="C")
+    out[:, 0, :] = state
+    failed = np.full(B, -1, dtype=np.int64)
+    job = Job(width=lib.width, n_inv=lib.n_inv, n_c_lanes=lib.nc, nx=nx, nc=c.shape[1],
+              batch=B, n_samples=T, every=every, threads=threads)
+    if engine == "lanes":
+        job.setup, job.rhs = lib.setup, lib.rhs
+    else:
+        job.rk4 = lib.rk4
+        job.sz_arg, job.sz_res, job.sz_iw, job.sz_w = lib.work
+        job.n_c_inputs = len(order)
+        for i, o in enumerate(np.cumsum([0] + [cc.shape[1] for cc in cols[:-1]])):
+            job.c_offsets[i] = int(o)
+    job.state, job.c, job.out = state.ctypes.data, c.ctypes.data, out.ctypes.data
+    job.failed = failed.ctypes.data
+    chunk = N if bar is None else max(1, min(N, -(-N // 100)))
+    t0 = time.perf_counter()
+    k = 0
+    while k < N:
+        job.k0, job.k1 = k, min(N, k + chunk)
+        lib.run(job)  # ctypes releases the GIL
+        k = job.k1
+        if bar is not None:
+            bar(k / N, time.perf_counter() - t0)
+    seconds = time.perf_counter() - t0
+    if bar is not None:
+        bar.close()
+    return state, out, failed, seconds
 
 
 def _control(pd, full, q2, dq2, B) -> np.ndarray:
