@@ -12,7 +12,7 @@
  *
  * Functions (CasADi calling convention: arg[], res[], iw, w, mem):
  *   onelink_elastic_dyn(x[4], u[1], p[7]) -> dx[4]
- *       x' of (9), B q'' + C q' + K_E q + e + F q' = [0; u], q'' by a Schur complement
+ *       x' of (9), B q'' + C q' + K_E q + e + F q' = [0; u]; q'' by the Schur complement of the constant diagonal B3 and an LDL^T of the link block
  *   onelink_elastic_pd(x[4], p_hat[7], KP[1], KD[1], q10[1]) -> u[1]
  *       u = -KP (q2 - q20^) - KD q2' + e1^(q10), q20^ = q10 + Ke^-1 e1^(q10)  (33), (22)
  *   onelink_elastic_closed_loop(x[4], p[7], p_hat[7], KP[1], KD[1], q10[1]) -> dx[4]

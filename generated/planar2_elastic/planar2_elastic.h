@@ -12,7 +12,7 @@
  *
  * Functions (CasADi calling convention: arg[], res[], iw, w, mem):
  *   planar2_elastic_dyn(x[8], u[2], p[3]) -> dx[8]
- *       x' of (9), B q'' + C q' + K_E q + e + F q' = [0; u], q'' by a Schur complement
+ *       x' of (9), B q'' + C q' + K_E q + e + F q' = [0; u]; q'' by the Schur complement of the constant diagonal B3 and an LDL^T of the link block
  *   planar2_elastic_pd(x[8], p_hat[3], KP[2x2], KD[2x2], q10[2]) -> u[2]
  *       u = -KP (q2 - q20^) - KD q2' + e1^(q10), q20^ = q10 + Ke^-1 e1^(q10)  (33), (22)
  *   planar2_elastic_closed_loop(x[8], p[3], p_hat[3], KP[2x2], KD[2x2], q10[2]) -> dx[8]

@@ -12,7 +12,7 @@
  *
  * Functions (CasADi calling convention: arg[], res[], iw, w, mem):
  *   puma560_elastic_dyn(x[24], u[6], p[7]) -> dx[24]
- *       x' of (9), B q'' + C q' + K_E q + e + F q' = [0; u], q'' by a Schur complement
+ *       x' of (9), B q'' + C q' + K_E q + e + F q' = [0; u]; q'' by the Schur complement of the constant diagonal B3 and an LDL^T of the link block
  *   puma560_elastic_pd(x[24], p_hat[7], KP[6x6], KD[6x6], q10[6]) -> u[6]
  *       u = -KP (q2 - q20^) - KD q2' + e1^(q10), q20^ = q10 + Ke^-1 e1^(q10)  (33), (22)
  *   puma560_elastic_closed_loop(x[24], p[7], p_hat[7], KP[6x6], KD[6x6], q10[6]) -> dx[24]

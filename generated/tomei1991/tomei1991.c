@@ -12,7 +12,7 @@
  *
  * Functions (CasADi calling convention: arg[], res[], iw, w, mem):
  *   tomei1991_dyn(x[12], u[3], p[16]) -> dx[12]
- *       x' of (9), B q'' + C q' + K_E q + e + F q' = [0; u], q'' by a Schur complement
+ *       x' of (9), B q'' + C q' + K_E q + e + F q' = [0; u]; q'' by the Schur complement of the constant diagonal B3 and an LDL^T of the link block
  *   tomei1991_pd(x[12], p_hat[16], KP[3x3], KD[3x3], q10[3]) -> u[3]
  *       u = -KP (q2 - q20^) - KD q2' + e1^(q10), q20^ = q10 + Ke^-1 e1^(q10)  (33), (22)
  *   tomei1991_closed_loop(x[12], p[16], p_hat[16], KP[3x3], KD[3x3], q10[3]) -> dx[12]

@@ -44,7 +44,8 @@ IN_NAMES = {
 OUT_NAMES = {"dyn": ("dx",), "pd": ("u",), "closed_loop": ("dx",), "rk4": ("x_next",),
              "energy": ("E",), "lyapunov": ("V",)}
 SUMMARY = {
-    "dyn": "x' of (9), B q'' + C q' + K_E q + e + F q' = [0; u], q'' by a Schur complement",
+    "dyn": "x' of (9), B q'' + C q' + K_E q + e + F q' = [0; u]; q'' by the Schur complement "
+           "of the constant diagonal B3 and an LDL^T of the link block",
     "pd": "u = -KP (q2 - q20^) - KD q2' + e1^(q10), q20^ = q10 + Ke^-1 e1^(q10)  (33), (22)",
     "closed_loop": "x' of (9) under (33); p_hat = p gives (21)",
     "rk4": "one classical Runge-Kutta step of closed_loop",
