@@ -128,6 +128,10 @@ def test_lanes_kernel_equals_casadi_rk4(setup):
     rk4 = compiled.external(folder, robot.name, "rk4")
     rng = np.random.default_rng(7)
     ins = [_random_inputs(m, rng) for _ in range(13)]  # 13: one full block of 8, one padded
+    n = m.n
+    for i in ins[8:]:  # joints that have turned many times: sin/cos range reduction
+        i["x"][:n] += rng.uniform(-300, 300, n)
+        i["x"][n:2 * n] = i["x"][:n] + rng.normal(0, 0.1, n)
     stack = lambda k: np.array([i[k] for i in ins])  # noqa: E731
     sim = fj.simulate(robot, x0=stack("x"), params=stack("p"), estimates=stack("p_hat"),
                       KP=stack("KP"), KD=stack("KD"), q10=stack("q10"), dt=1e-3, t_end=1e-3,
