@@ -51,8 +51,7 @@ def c_times_dq(m):
 
 def kane_equations(robot):
     """Form the equations of `robot` (a chain) with sympy.physics.mechanics.KanesMethod."""
-    from sympy.physics.mechanics import (KanesMethod, Point, ReferenceFrame, RigidBody,
-                                         dynamicsymbols, inertia)
+    from sympy.physics.mechanics import KanesMethod, Point, ReferenceFrame, RigidBody, dynamicsymbols, inertia
 
     ch, P = robot.chain, robot.parameters
     n = ch.n
