@@ -251,7 +251,7 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="fewer repeats, write no file")
     ap.add_argument("--out", type=Path, default=HERE / "RESULTS-sim.md")
     args, _ = ap.parse_known_args(argv)
-    rep = 3 if args.quick else 7
+    rep = 3 if args.quick else 15
     slow = 1 if args.quick else 3
     x0 = starts()
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
@@ -260,19 +260,34 @@ def main(argv=None) -> int:
           "RK4 steps", flush=True)
     rows = []
     load0 = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
-    t1, ref, u1 = run_flexjoint(x0, "lanes", 1, rep)
-    tn, fin, un = run_flexjoint(x0, "lanes", cores, rep)
-    rows += [Row("flexjoint, SIMD lanes kernel", "C time and batch loop, 1 core", B, t1, ref),
+    # the four flexjoint runs interleaved, repeat by repeat, so that other jobs on the shared
+    # machine hit each of them alike; then the same for a 16 times larger batch
+    configs = [("lanes", 1), ("lanes", cores), ("casadi", 1), ("casadi", cores)]
+    res = {c: [] for c in configs}
+    for _ in range(rep):
+        for c in configs:
+            res[c].append(run_flexjoint(x0, c[0], c[1], 1))
+    med = {c: (statistics.median(r[0] for r in v), v[-1][1], statistics.median(r[2] for r in v))
+           for c, v in res.items()}
+    spread = {c: f"{STEPS / max(r[0] for r in v):.3g} to {STEPS / min(r[0] for r in v):.3g}"
+              for c, v in res.items()}  # the slowest and the fastest repeat
+    (t1, ref, _), (tn, fin, un) = med[("lanes", 1)], med[("lanes", cores)]
+    (s1, f1, _), (sn, fn_, usn) = med[("casadi", 1)], med[("casadi", cores)]
+    rng = lambda c: f"(repeats: {spread[c]} steps/s)"  # noqa: E731
+    rows += [Row("flexjoint, SIMD lanes kernel", "C time and batch loop, 1 core", B, t1, ref,
+                 note=rng(("lanes", 1))),
              Row("flexjoint, SIMD lanes kernel", f"C loops, {cores} threads (pthreads)", B, tn,
-                 fin, note=f"(cores really used: {un:.2f})")]
-    big = np.tile(x0, (16, 1))  # the same starts 16 times: a run long enough to scale
-    b1, _, _ = run_flexjoint(big, "lanes", 1, max(3, rep // 2))
-    bn, _, ubn = run_flexjoint(big, "lanes", cores, max(3, rep // 2))
-    s1, f1, _ = run_flexjoint(x0, "casadi", 1, rep)
-    sn, fn_, usn = run_flexjoint(x0, "casadi", cores, rep)
-    rows += [Row("flexjoint, CasADi-generated rk4 (scalar)", "same C loops, 1 core", B, s1, f1),
+                 fin, note=f"{rng(('lanes', cores))} (cores used over the call: {un:.2f})"),
+             Row("flexjoint, CasADi-generated rk4 (scalar)", "same C loops, 1 core", B, s1, f1,
+                 note=rng(("casadi", 1))),
              Row("flexjoint, CasADi-generated rk4 (scalar)", f"same C loops, {cores} threads", B,
-                 sn, fn_, note=f"(cores really used: {usn:.2f})")]
+                 sn, fn_, note=f"{rng(('casadi', cores))} (cores used over the call: {usn:.2f})")]
+    big = np.tile(x0, (16, 1))  # the same starts 16 times: a run long enough to scale
+    pairs = [(run_flexjoint(big, "lanes", 1, 1), run_flexjoint(big, "lanes", cores, 1))
+             for _ in range(max(3, rep // 3))]
+    b1 = statistics.median(a[0] for a, _ in pairs)
+    bn = statistics.median(b[0] for _, b in pairs)
+    ubn = statistics.median(b[2] for _, b in pairs)
     for r in rows:
         print(f"  {r.method}, {r.how}: {STEPS / r.seconds:.3g} RK4 steps/s", flush=True)
 
@@ -311,13 +326,13 @@ def main(argv=None) -> int:
         f"Written by `python benchmarks/bench_sim.py` (also `nox -s bench`). Job: {ROBOT}, the "
         f"PD law (21), {T_END:g} s at dt = {DT * 1e3:g} ms, {B} starts (Sec. V start, link and "
         "rotor angles moved together by N(0, 0.1 rad), seed 0): "
-        f"{STEPS:.3g} RK4 steps. Times are medians of {rep} (flexjoint) or {slow} (others) "
-        "repeats in one run on one machine; slow methods were timed on the first few "
-        "trajectories and extrapolated linearly to 256, as the table says. 'RK4 steps/s "
-        "(equivalent)' is 768,000 divided by that time, also for the adaptive methods, which "
-        "take other steps. The ratio is against flexjoint's lanes kernel on all cores. The last "
-        "column compares q1, q2 at t_end with flexjoint's lanes run (RK4 at 1 ms is within "
-        "2e-7 rad of a 0.1 ms run).",
+        f"{STEPS:.3g} RK4 steps. Times are medians of {rep} (flexjoint, its four runs "
+        f"interleaved) or {slow} (others) repeats in one run on one machine; slow methods "
+        "were timed on the first few trajectories and extrapolated linearly to 256, as the table "
+        "says. 'RK4 steps/s (equivalent)' is 768,000 divided by that time, also for the "
+        "adaptive methods, which take other steps. The ratio is against flexjoint's lanes "
+        "kernel on all cores. The last column compares q1, q2 at t_end with flexjoint's lanes "
+        "run (RK4 at 1 ms is within 2e-7 rad of a 0.1 ms run).",
         "",
         f"Machine: {machine()}.",
         "",
@@ -326,11 +341,13 @@ def main(argv=None) -> int:
         f"One core: {STEPS / t1:.3g} RK4 steps/s (lanes), {STEPS / s1:.3g} (CasADi's scalar "
         f"rk4 in the same loop); {cores} threads: {STEPS / tn:.3g} and {STEPS / sn:.3g}: "
         f"{t1 / tn:.2f}x and {s1 / sn:.2f}x the one-core rate, with {un:.2f} and {usn:.2f} "
-        f"cores really used (process CPU time / wall time; load average "
+        f"cores used over the whole call (process CPU time / wall time of simulate(), whose "
+        f"dt check and Python part run on one core; load average "
         f"{load0:.2f} at the start: other jobs may share the machine). A 16 times larger "
-        f"batch (4096 starts, {16 * STEPS:.3g} steps) with the lanes kernel: "
+        f"batch (4096 starts, {16 * STEPS:.3g} steps, 1 and {cores} threads alternated) with "
+        "the lanes kernel: "
         f"{16 * STEPS / b1:.3g} steps/s on 1 core, {16 * STEPS / bn:.3g} on {cores} threads "
-        f"({b1 / bn:.2f}x, {ubn:.2f} cores really used).",
+        f"({b1 / bn:.2f}x, {ubn:.2f} cores used over the call).",
         "",
     ])
     print(text)
