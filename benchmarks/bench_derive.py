@@ -50,12 +50,12 @@ def main() -> None:
     for _ in range(args.repeats):
         clear_cache()
         robot, t_load = timed(lambda: fj.load_robot(args.robot))
-        model, t_derive = timed(lambda: fj.derive(robot))
+        model, t_derive = timed(lambda robot=robot: fj.derive(robot))
         rows.setdefault("load + validate (TOML)", []).append(t_load)
         rows.setdefault("derive: B, C (13), K_E, e", []).append(t_derive)
         total = t_load + t_derive
         for name, _, _ in PROPERTIES:
-            rep, t = timed(lambda name=name: check_properties(model, only=(name,)))
+            rep, t = timed(lambda name=name, model=model: check_properties(model, only=(name,)))
             assert rep.holds, rep
             rows.setdefault(f"prove {name}", []).append(t)
             total += t

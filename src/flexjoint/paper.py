@@ -208,8 +208,9 @@ def report_markdown(r: dict) -> str:
         f"| run 1 (nominal): final link error (rad) | converges to 0 (Fig. 2, not in this copy) | "
         f"{_fmt(nom['final_link_error'])} | {_fmt(nom['equilibrium_link_error'])} (= q10, Theorem 1) |",
         f"| run 1: rotor errors vs link errors | \"substantially the same\" | largest difference "
-        f"{r['max_difference_link_rotor_nominal']:.3g} rad, {100 * r['max_difference_link_rotor_nominal'] / nom['max_link_error']:.2g} % "
-        f"of the initial error | - |",
+        f"{r['max_difference_link_rotor_nominal']:.3g} rad, "
+        f"{100 * r['max_difference_link_rotor_nominal'] / nom['max_link_error']:.2g} % of the "
+        f"initial error | - |",
         f"| run 2 (robust) vs run 1: transients | \"practically coincided\" | largest difference of "
         f"the link errors {r['max_difference_nominal_robust']:.3g} rad, "
         f"{100 * r['max_difference_nominal_robust'] / nom['max_link_error']:.2g} % of the initial "
@@ -240,9 +241,10 @@ def report_markdown(r: dict) -> str:
             f"comes from: the stiffness error alone gives "
             f"{max(abs(x) for x in stiff['final_link_error']):.2g} rad, the payload error alone "
             f"{max(abs(x) for x in pay['final_link_error']):.2g} rad; the gravity estimate "
-            "e1hat(q10) of the 5 kg model is wrong by the 0 kg arm's weight, and KP = 3000 turns "
-            "that torque error into a rotor offset. The paper's figure matches the stiffness error "
-            "alone, or another reading of its set-up; this copy cannot settle which.")
+            "e1hat(q10) of the 5 kg model carries the weight of a payload that is not there, and "
+            "K_P turns that torque error into a rotor offset. The paper's 1e-4 matches the "
+            "stiffness error alone, or another reading of its set-up; this copy cannot settle "
+            "which.")
     else:
         lines.append("- The steady-state error of run 2 is of the order the paper states.")
     if nom["distance_to_equilibrium"] > 1e-6:

@@ -301,7 +301,10 @@ def equilibrium(model: ElasticJointModel, q10, KP, p_plant, p_hat=None, *, tol=1
 
 
 def remark_bound(model, q10, KP, p_plant, p_hat, alpha: float) -> float:
-    """The Remark after Theorem 2: ||q0bar - q0|| <= (K_PM ||q20hat - q20|| + ||e1hat - e1||)/(K_m - alpha)."""
+    """The Remark after Theorem 2.
+
+    ||q0bar - q0|| <= (K_PM ||q20hat - q20|| + ||e1hat(q10) - e1(q10)||) / (K_m - alpha).
+    """
     e1, _, ke = _numeric_gravity(model)
     n = model.n
     KP = as_gain(KP, n)

@@ -41,7 +41,7 @@ def cmd_reproduce(args) -> int:
     if args.json:
         print_json(r)
         return 0
-    print((open(f"{args.out}/report.md").read()))
+    print(open(f"{args.out}/report.md").read())
     print(f"wrote {args.out}/fig2.png, {args.out}/results.json, {args.out}/report.md")
     return 0
 
