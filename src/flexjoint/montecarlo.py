@@ -12,6 +12,7 @@ Remark bound (alpha and K_m of that plant). Shards can run on a Dask distributed
 
 from __future__ import annotations
 
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -115,6 +116,7 @@ def run(robot_source="tomei1991", n: int = 1000, *, seed: int = 0, variant=None,
     x0 = np.concatenate([exp.q1_start, exp.q2_start, exp.dq1_start, exp.dq2_start])
     X0 = np.tile(x0, (n, 1))
     source = str(robot_source)
+    show = sys.stderr.isatty() if progress is None else bool(progress)  # bars on a terminal
     if client is not None:
         k = shards or max(1, len(client.scheduler_info().get("workers", {})) * 4)
         parts = np.array_split(np.arange(n), k)
@@ -128,10 +130,11 @@ def run(robot_source="tomei1991", n: int = 1000, *, seed: int = 0, variant=None,
 
         sim = simulate(model, x0=X0, params=P, estimates=np.tile(p_hat, (n, 1)), KP=KP, KD=KD,
                        q10=q10, dt=dt, t_end=t_end, every=max(1, round(t_end / dt)),
-                       progress=progress)
+                       progress=show)
         final, failed = sim.final_state, sim.failed
     nn = model.n
     solver = th.AlphaSolver(model)
+    every = max(1, n // 100)
     e1, _, ke = th._numeric_gravity(model)
     err = np.empty(n)
     shift = np.empty(n)
@@ -139,6 +142,11 @@ def run(robot_source="tomei1991", n: int = 1000, *, seed: int = 0, variant=None,
     bound = np.empty(n)
     hyp = np.empty(n, dtype=bool)
     for j in range(n):
+        if show and (j % every == 0 or j == n - 1):
+            done = (j + 1) / n
+            sys.stderr.write(f"\r[{'#' * int(30 * done):<30}] {100 * done:5.1f}%  alpha, "
+                             f"equilibrium and bound of sample {j + 1} of {n}")
+            sys.stderr.flush()
         p = P[j]
         k = ke(p)
         q0 = np.concatenate([q10, q10 + e1(q10, p) / k])  # (22) with the plant's true values
@@ -149,6 +157,8 @@ def run(robot_source="tomei1991", n: int = 1000, *, seed: int = 0, variant=None,
         q1b, q2b = th.equilibrium(model, q10, KP, p, p_hat)
         eq[j] = np.concatenate([q1b, q2b])
         shift[j] = np.linalg.norm(eq[j] - q0)
+    if show:
+        sys.stderr.write("\n")
     return Study(payload, scale, P, final, err, final[:, :nn] - q10, eq, shift, bound, hyp,
                  np.asarray(failed, bool), seed)
 
