@@ -108,3 +108,12 @@ def test_cli_reproduce_json(tmp_path, capsys):
     assert main(["reproduce", "--out", str(tmp_path), "--t-end", "3", "--json"]) == 0
     d = json.loads(capsys.readouterr().out)
     assert d["t_end"] == 3.0 and math.isfinite(d["runs"]["robust"]["bound"])
+
+
+def test_montecarlo_refuses_a_shared_stiffness(write_robot, two_link):
+    """Ke = [k1, k1]: a per-joint stiffness scale would be ambiguous; say so in one line."""
+    model = fj.derive(fj.load_robot(write_robot(two_link().replace('Ke = ["k1", "k2"]',
+                                                                   'Ke = ["k1", "k1"]'))))
+    with pytest.raises(fj.UsageError, match="joints share a stiffness parameter"):
+        mc.stiffness_indices(model)
+    assert mc.stiffness_indices(fj.derive(fj.load_robot("tomei1991"))) == [13, 14, 15]  # k1, k2, k3 after a1 .. a13

@@ -11,7 +11,6 @@ expressions; K_E is the Hessian of U2.
 from __future__ import annotations
 
 import ast
-import re
 from dataclasses import dataclass
 from types import MappingProxyType
 
@@ -19,17 +18,12 @@ import sympy as sp
 
 from . import trigpoly
 from .errors import RobotFileError
-from .robot import Robot, link_angle, rotor_angle
+from .robot import Robot, link_angle, natural_key, rotor_angle
 
 _SP_FUNCTIONS = {
     "sin": sp.sin, "cos": sp.cos, "tan": sp.tan, "exp": sp.exp, "log": sp.log,
     "sqrt": sp.sqrt, "Abs": sp.Abs, "atan2": sp.atan2,
 }
-
-
-def natural_key(name: str):
-    """a2 before a10: the order of the parameter vector p."""
-    return [int(t) if t.isdigit() else t for t in re.split(r"(\d+)", name)]
 
 
 @dataclass(frozen=True)

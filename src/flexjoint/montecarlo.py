@@ -75,15 +75,15 @@ def payload_interpolation(robot_source, variant=None):
 
 
 def stiffness_indices(model) -> list[int]:
-    idx = []
+    """Index in p of each joint's stiffness k_i, for a per-joint scale."""
+    from .simulate import stiffness_parameters
+
+    ks = stiffness_parameters(model.robot, model)
+    if len(set(ks)) < len(ks):
+        raise UsageError(f"{model.file}: model.Ke: joints share a stiffness parameter "
+                         f"({', '.join(ks)}), so a per-joint scale is ambiguous")
     names = [s.name for s in model.params]
-    for i in range(model.n):
-        k = model.Ke[i, i]
-        if not k.is_Symbol:
-            raise UsageError(f"{model.file}: model.Ke[{i + 1}]: {k} is not a plain parameter, "
-                             "so a stiffness scale is ambiguous")
-        idx.append(names.index(k.name))
-    return idx
+    return [names.index(k) for k in ks]
 
 
 def _shard(args):

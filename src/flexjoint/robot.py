@@ -13,6 +13,7 @@ Every fault is reported as `RobotFileError(file, key, reason)`.
 from __future__ import annotations
 
 import difflib
+import re
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -37,6 +38,11 @@ _EXPERIMENT_KEYS = {
     "description", "robust",
 }
 _ROBUST_KEYS = {"plant_set", "stiffness_scale", "description"}
+
+
+def natural_key(name: str):
+    """a2 before a10: the order of the parameter vector p (model.params)."""
+    return [int(t) if t.isdigit() else t for t in re.split(r"(\d+)", name)]
 
 
 def link_angle(i: int) -> str:

@@ -12,7 +12,6 @@ estimates, KP, KD, q10 is either one value for every trajectory or a batch of B.
 from __future__ import annotations
 
 import os
-import re
 import sys
 import time
 from collections.abc import Callable
@@ -23,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import UsageError
-from .robot import Robot, load_robot, parse_robot
+from .robot import Robot, load_robot, natural_key, parse_robot
 
 ENGINES = ("auto", "lanes", "casadi")
 
@@ -67,10 +66,6 @@ def as_model(obj):
     return _derive_cached(inputs_hash(robot), robot)
 
 
-def _natural_key(name: str):  # the order of model.params (flexjoint.model.natural_key)
-    return [int(t) if t.isdigit() else t for t in re.split(r"(\d+)", name)]
-
-
 def parameter_vector(robot_or_model, parameter_set: str | None = None,
                      stiffness_scale: float = 1.0) -> np.ndarray:
     """The plant's parameter vector p (model.params order) of a parameter set of the robot
@@ -78,9 +73,9 @@ def parameter_vector(robot_or_model, parameter_set: str | None = None,
     `stiffness_scale` (the paper's run 2: the 0 kg set, Ke 10 % above nominal)."""
     robot = _robot_with_set(robot_or_model, parameter_set)
     values = dict(robot.parameters)
-    names = sorted(values, key=_natural_key)
+    names = sorted(values, key=natural_key)
     if stiffness_scale != 1.0:
-        for k in _stiffness_symbols(robot, robot_or_model):
+        for k in set(stiffness_parameters(robot, robot_or_model)):
             values[k] *= float(stiffness_scale)
     return np.array([values[k] for k in names], dtype=float)
 
@@ -101,8 +96,10 @@ def _robot_with_set(obj, parameter_set: str | None) -> Robot:
                        variant=robot.variant)
 
 
-def _stiffness_symbols(robot: Robot, obj) -> list[str]:
-    """The parameters that are the stiffnesses k_i of Ke; anything else is ambiguous."""
+def stiffness_parameters(robot: Robot, obj=None) -> list[str]:
+    """The parameter of each k_i of Ke, joint by joint; a Ke entry that is not a plain
+    parameter, or a parameter that also enters B, e or F, makes scaling ambiguous."""
+    obj = robot if obj is None else obj
     if _is_model(obj) or robot.kind != "lumped":
         m = obj if _is_model(obj) else as_model(robot)
         ke = [m.Ke[i, i] for i in range(m.n)]
@@ -120,7 +117,7 @@ def _stiffness_symbols(robot: Robot, obj) -> list[str]:
         if k in elsewhere:
             raise UsageError(f"{robot.file}: stiffness parameter {k} also enters B, e or F, so "
                              "scaling it is ambiguous; pass params yourself")
-    return sorted(set(names))
+    return names
 
 
 def _names_in(robot: Robot) -> set[str]:
@@ -403,7 +400,7 @@ def _check_order(folder: Path, robot: Robot) -> None:
     from .compiled import read_manifest
 
     names = (read_manifest(folder) or {}).get("params")
-    if names is not None and names != sorted(robot.parameters, key=_natural_key):
+    if names is not None and names != sorted(robot.parameters, key=natural_key):
         raise UsageError(f"{folder}: the generated code's parameters {names} are not "
                          f"{robot.file}'s; rebuild it (flexjoint build)")
 
