@@ -116,4 +116,5 @@ def test_montecarlo_refuses_a_shared_stiffness(write_robot, two_link):
                                                                    'Ke = ["k1", "k1"]'))))
     with pytest.raises(fj.UsageError, match="joints share a stiffness parameter"):
         mc.stiffness_indices(model)
-    assert mc.stiffness_indices(fj.derive(fj.load_robot("tomei1991"))) == [13, 14, 15]  # k1, k2, k3 after a1 .. a13
+    tomei = fj.derive(fj.load_robot("tomei1991"))
+    assert mc.stiffness_indices(tomei) == [13, 14, 15]  # k1, k2, k3 after a1 .. a13
