@@ -89,3 +89,12 @@ def test_equilibrium_solves_34_35_and_obeys_remark(tomei):
     q0 = np.concatenate([q10, q10 + e1(q10, plant) / k])
     dist = np.linalg.norm(np.concatenate([q1b, q2b]) - q0)
     assert 0 < dist <= th.remark_bound(tomei, q10, 3000.0, plant, p_hat, alpha)
+
+
+def test_alpha_stopped_early_stays_a_bound(write_robot, two_link):
+    """With too little work allowed the bound is looser, still >= the true sup, and says so."""
+    text = two_link().replace('U1 = "g1*sin(q1_1) + g2*sin(q1_1 + q1_2)"',
+                              'U1 = "g1*sin(q1_1)*cos(q1_1)"')
+    m = fj.derive(fj.load_robot(write_robot(text)))
+    a = th.alpha_bound(m, rtol=1e-9, max_boxes=3)
+    assert a.bound >= 2 * m.values["g1"] and "stopped at 3 boxes" in a.method

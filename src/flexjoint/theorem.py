@@ -187,7 +187,7 @@ class AlphaSolver:
                 mag[:, i, j] = np.maximum(np.abs(a), np.abs(b))
         return np.linalg.norm(mag, 2, axis=(1, 2)) * (1 + 1e-12)  # margin for rounding
 
-    def solve(self, p=None, *, rtol: float = 1e-3, max_boxes: int = 200_000,
+    def solve(self, p=None, *, rtol: float = 1e-3, max_boxes: int = 50_000,
               samples: int = 1024, seed: int = 0) -> AlphaBound:
         m, d = self.model, len(self.dims)
         p = np.asarray(m.parameter_vector() if p is None else p, dtype=float)
@@ -197,7 +197,7 @@ class AlphaSolver:
         rng = np.random.default_rng(seed)
         pts = rng.uniform(-math.pi, math.pi, size=(samples, d))
         vals = self._norms_at(pts, p)
-        best, arg = float(vals.max()), pts[int(vals.argmax())]
+        best, arg = self._climb(pts[np.argsort(-vals)[:8]], p, rng)
         lo, hi = np.full((1, d), -math.pi), np.full((1, d), math.pi)
         ub = self._upper(lo, hi, p)
         evaluated = 1
@@ -228,12 +228,28 @@ class AlphaSolver:
         full = [0.0] * m.n
         for s, v in zip(self.dims, arg):
             full[m.q1.index(s)] = float(v)
+        how = (f"rtol {rtol:g} reached" if bound <= best * (1 + rtol) else
+               f"stopped at {max_boxes} boxes, {100 * (bound / best - 1):.2g} % above the sampled max")
         return AlphaBound(bound, best, tuple(full), evaluated,
-                          f"interval branch and bound over [-pi, pi]^{d}, rtol {rtol:g}")
+                          f"interval branch and bound over [-pi, pi]^{d}, {how}")
+
+    def _climb(self, starts, p, rng, rounds: int = 60):
+        """A better lower bound: random local search from the best samples (prunes more boxes)."""
+        x = np.array(starts, dtype=float)
+        v = self._norms_at(x, p)
+        step = np.full(len(x), 0.3)
+        for _ in range(rounds):
+            y = x + rng.normal(size=x.shape) * step[:, None]
+            w = self._norms_at(y, p)
+            up = w > v
+            x[up], v[up] = y[up], w[up]
+            step = np.where(up, step * 1.5, step * 0.7)
+        k = int(np.argmax(v))
+        return float(v[k]), np.mod(x[k] + math.pi, 2 * math.pi) - math.pi
 
 
 def alpha_bound(model: ElasticJointModel, values=None, *, rtol: float = 1e-3,
-                max_boxes: int = 200_000, samples: int = 4096, seed: int = 0) -> AlphaBound:
+                max_boxes: int = 50_000, samples: int = 4096, seed: int = 0) -> AlphaBound:
     """Guaranteed alpha of (19): sup over q1 of ||de1/dq1||_2, to within rtol (see AlphaSolver)."""
     p = model.parameter_vector(values)
     return AlphaSolver(model).solve(p, rtol=rtol, max_boxes=max_boxes, samples=samples, seed=seed)

@@ -20,6 +20,8 @@ def register(sub) -> None:
     p.add_argument("--kp", help="K_P: a number (kp I) or n comma-separated diagonal entries "
                                 "(default: the robot's experiment)")
     p.add_argument("--rtol", type=float, default=1e-3, help="relative tolerance of alpha's bound")
+    p.add_argument("--max-boxes", type=int, default=50_000,
+                   help="work limit of alpha's branch and bound (the bound stays guaranteed)")
     p.set_defaults(func=cmd_gains)
 
 
@@ -35,7 +37,7 @@ def cmd_gains(args) -> int:
             raise UsageError(f"{robot.file}: experiment: no default K_P; give --kp")
         KP = list(robot.experiment.KP)
     model = derive(robot)
-    alpha = alpha_bound(model, rtol=args.rtol)
+    alpha = alpha_bound(model, rtol=args.rtol, max_boxes=args.max_boxes)
     t = theorem1(model, KP, alpha=alpha)
     t = {"robot": robot.name, "variant": robot.variant, "parameter_set": robot.parameter_set,
          **t, "alpha_boxes": alpha.boxes, "alpha_argmax": list(alpha.argmax)}
