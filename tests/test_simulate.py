@@ -271,3 +271,13 @@ def test_a_model_without_robot_file(tomei):
     b = fj.simulate(ROBOT, **kw)
     np.testing.assert_allclose(a.final_state, b.final_state, rtol=0, atol=1e-13)
     np.testing.assert_array_equal(fj.parameter_vector(bare), fj.parameter_vector(ROBOT))
+
+
+def test_cli_simulate_plot(tmp_path, capsys):
+    from flexjoint.cli import main
+
+    png = tmp_path / "run.png"
+    assert main(["simulate", "tomei1991", "--t-end", "0.5", "--plot", str(png)]) == 0
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert main(["simulate", "tomei1991", "--plot", str(tmp_path / "run.jpg")]) == 2
+    assert "--plot" in capsys.readouterr().err

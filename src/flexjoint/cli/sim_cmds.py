@@ -46,6 +46,8 @@ def register(sub) -> None:
                    help="show a bar on stderr (default: for long runs on a terminal)")
     b.add_argument("--no-progress", dest="progress", action="store_false", help="never")
     p.add_argument("--out", type=Path, help="write the samples to FILE.npz or FILE.csv")
+    p.add_argument("--plot", type=Path, help="draw link errors, spring deflections and torques "
+                                             "to FILE.png")
     p.set_defaults(func=cmd_simulate)
 
     p = sub.add_parser("build", help="generate and compile the C code of a robot (once, cached)",
@@ -84,6 +86,8 @@ def cmd_simulate(args) -> int:
         raise UsageError(f"--batch must be >= 1, got {args.batch}")
     if args.out is not None and args.out.suffix not in (".npz", ".csv"):
         raise UsageError(f"--out {args.out}: the name must end in .npz or .csv")
+    if args.plot is not None and args.plot.suffix != ".png":
+        raise UsageError(f"--plot {args.plot}: the name must end in .png")
     exp = robot.experiment
     if exp is None:
         raise UsageError(f"{robot.file} has no [experiment] table; simulate it from Python "
@@ -104,7 +108,9 @@ def cmd_simulate(args) -> int:
     t_end = args.t_end if args.t_end is not None else exp.t_end
     n_steps = max(1, round(t_end / dt)) if dt > 0 else 1
     steps = args.batch * n_steps
-    every = args.every if args.every is not None else (1 if args.out is not None else n_steps)
+    every = args.every if args.every is not None else (
+        1 if args.out is not None else max(1, n_steps // 2000) if args.plot is not None
+        else n_steps)
     # a bar for long batches, on a terminal (or always with --progress)
     progress = args.progress if args.progress is not None else \
         steps >= 2e7 and sys.stderr.isatty()
@@ -115,6 +121,10 @@ def cmd_simulate(args) -> int:
                    engine=args.engine)
     if args.out is not None:
         write_samples(sim, args.out, robot)
+    if args.plot is not None:
+        from ..plots import plot_run
+
+        plot_run(sim, args.plot, f"{robot.name} ({robot.parameter_set}, variant {robot.variant})")
     if args.json:
         print_json(_summary(sim, robot))
     else:
