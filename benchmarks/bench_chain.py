@@ -147,9 +147,11 @@ def kane_time(data, timeout: float) -> str:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--style", default="aligned", choices=["aligned", "generic", "planar"])
+    ap.add_argument("--nmin", type=int, default=1)
     ap.add_argument("--nmax", type=int, default=7)
     ap.add_argument("--seed", type=int, default=1)
-    ap.add_argument("--kane-timeout", type=float, default=300.0)
+    ap.add_argument("--kane-timeout", type=float, default=300.0,
+                    help="seconds KanesMethod may take per chain (0: do not run it)")
     ap.add_argument("--no-cse", action="store_true", help="skip the (slow) CSE operation counts")
     ap.add_argument("--write", help="also write the table as Markdown to this file")
     args = ap.parse_args(argv)
@@ -159,7 +161,11 @@ def main(argv=None) -> int:
     rows = [head, "|" + "---|" * 8]
     print(head)
     print(rows[1])
-    for n in range(1, args.nmax + 1):
+    from sympy.polys.domains import QQ
+
+    ground = "gmpy2" if "gmpy2" in type(QQ(1)).__module__ else "python"
+    print(f"SymPy {sp.__version__}, rational ground types: {ground}")
+    for n in range(args.nmin, args.nmax + 1):
         data = random_chain(n, args.seed, args.style)
         robot = parse_robot(data, f"{data['name']}.toml")
         t0 = time.perf_counter()
@@ -173,7 +179,7 @@ def main(argv=None) -> int:
         else:
             upper = [m.B[i, j] for i in range(2 * n) for j in range(i, 2 * n)]
             ops = [str(cse_ops(upper)), str(cse_ops(c_times_dq(m))), str(cse_ops(m.e))]
-        kt = kane_time(data, args.kane_timeout)
+        kt = kane_time(data, args.kane_timeout) if args.kane_timeout > 0 else "not run"
         row = (f"| {n} | {t1 - t0:.2f} | {t2 - t1:.2f} | {t2 - t0:.2f} | {ops[0]} | {ops[1]} "
                f"| {ops[2]} | {kt} |")
         rows.append(row)
@@ -183,9 +189,10 @@ def main(argv=None) -> int:
             f.write(f"\n### `{args.style}` chains (random_chain(n, seed={args.seed}, "
                     f"style={args.style!r}))\n\n")
             f.write(f"Machine: {platform.processor() or platform.machine()}, "
-                    f"Python {platform.python_version()}, SymPy {sp.__version__}; "
-                    f"command: `python benchmarks/bench_chain.py --style {args.style} "
-                    f"--nmax {args.nmax} --kane-timeout {args.kane_timeout:g}`\n\n")
+                    f"Python {platform.python_version()}, SymPy {sp.__version__} ({ground} "
+                    f"rationals); command: `python benchmarks/bench_chain.py --style "
+                    f"{args.style} --nmin {args.nmin} --nmax {args.nmax} --kane-timeout "
+                    f"{args.kane_timeout:g}{' --no-cse' if args.no_cse else ''}`\n\n")
             f.write("\n".join(rows) + "\n")
     return 0
 
