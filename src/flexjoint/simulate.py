@@ -121,16 +121,14 @@ def stiffness_parameters(robot: Robot, obj=None) -> list[str]:
 
 
 def _names_in(robot: Robot) -> set[str]:
-    import ast
+    """Symbols of B, e and F in a lumped robot file (flexjoint.expr does the reading)."""
+    from . import expr
 
     texts = [v for row in (robot.B1 or ()) for v in row] + [v for row in (robot.B2 or ())
                                                             for v in row]
     texts += list(robot.B3 or ()) + [robot.U1 or "0"] + list(robot.e1 or ())
     texts += [v for row in (robot.F or ()) for v in row]
-    out = set()
-    for t in texts:
-        out |= {n.id for n in ast.walk(ast.parse(t, mode="eval")) if isinstance(n, ast.Name)}
-    return out
+    return set().union(*(expr.names(expr.parse(t)) for t in texts))
 
 
 # --------------------------------------------------------------------------- results
